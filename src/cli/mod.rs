@@ -1,0 +1,80 @@
+//! Command-line interface: argument definitions and dispatch to each job.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Top-level arguments of the `bevheight` binary.
+#[derive(Debug, Parser)]
+#[command(name = "bevheight", version, about = "Roadside BEVHeight / BEVHeight++ 3D detection")]
+pub struct Cli {
+    /// The job to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Every job of the binary. Jobs that are not built yet say so and exit non-zero.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the ROS 2 node.
+    Node(PendingArgs),
+    /// Detect 3D boxes in one image.
+    Detect(PendingArgs),
+    /// Replay a rosbag2 through the detector.
+    Replay(PendingArgs),
+    /// Evaluate detections (KITTI / DAIR-V2X-I AP).
+    Eval(PendingArgs),
+    /// Convert a dataset to a rosbag2.
+    Convert(PendingArgs),
+    /// Generate synthetic roadside scenes.
+    Synth(PendingArgs),
+    /// Train a model in burn.
+    Train(PendingArgs),
+    /// Import an official PyTorch checkpoint.
+    Import(PendingArgs),
+    /// Benchmarks that print a table.
+    Bench(PendingArgs),
+    /// Run the embedded default model on a shipped scene.
+    Demo(PendingArgs),
+}
+
+/// Arguments of a job that is not built yet: everything is accepted and reported back.
+#[derive(Debug, clap::Args)]
+pub struct PendingArgs {
+    /// Arguments are accepted but unused until the job exists.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub rest: Vec<String>,
+}
+
+/// Sets up `tracing` logs on stderr, filtered by `RUST_LOG` (default `info`).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Dispatches a parsed command line to its job and returns the process exit code.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let name = match cli.command {
+        Command::Node(_) => "node",
+        Command::Detect(_) => "detect",
+        Command::Replay(_) => "replay",
+        Command::Eval(_) => "eval",
+        Command::Convert(_) => "convert",
+        Command::Synth(_) => "synth",
+        Command::Train(_) => "train",
+        Command::Import(_) => "import",
+        Command::Bench(_) => "bench",
+        Command::Demo(_) => "demo",
+    };
+    Ok(not_built(name))
+}
+
+/// Reports a job that is not built yet and returns exit code 2.
+fn not_built(name: &str) -> ExitCode {
+    eprintln!("bevheight {name}: not built yet in this version");
+    ExitCode::from(2)
+}

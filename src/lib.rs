@@ -1,0 +1,6 @@
+//! bevheight: roadside monocular 3D detection (BEVHeight / BEVHeight++) for ROS 2.
+//!
+//! Data flows one way: message → frame → tensors → BEV → boxes → message. Everything
+//! above the `ros` module is ROS-agnostic and shared by the node and every CLI front end.
+
+pub mod cli;
