@@ -1,0 +1,120 @@
+//! Lift tables: the constant mapping from frustum points to BEV cells.
+//!
+//! For a fixed calibration, image size, stride, bin set and BEV grid, every frustum point
+//! `(bin, row, col)` lands in one BEV cell or in none. The table stores only the kept points,
+//! sorted by cell, with the start of each run of equal cells (BEVPoolV2-style intervals), so
+//! per-frame voxel pooling is a gather-multiply-add with no geometry at all.
+
+/// Shape of the frustum a table was built for: `bins × rows × cols` points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrustumShape {
+    /// Number of height (or depth) bins `D`.
+    pub bins: usize,
+    /// Feature-map rows `fH`.
+    pub rows: usize,
+    /// Feature-map columns `fW`.
+    pub cols: usize,
+}
+
+impl FrustumShape {
+    /// Total number of frustum points `D·fH·fW`.
+    pub fn len(&self) -> usize {
+        self.bins * self.rows * self.cols
+    }
+
+    /// True when the frustum has no points.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Flat index of point `(bin, row, col)`: `bin·fH·fW + row·fW + col` (official layout).
+    pub fn flat(&self, bin: usize, row: usize, col: usize) -> usize {
+        (bin * self.rows + row) * self.cols + col
+    }
+
+    /// Pixel (feature-map) index of a flat point index: `row·fW + col`.
+    pub fn pixel_of(&self, flat: usize) -> usize {
+        flat % (self.rows * self.cols)
+    }
+}
+
+/// An immutable lift table: kept frustum points sorted by their BEV cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiftTable {
+    /// The frustum this table indexes.
+    pub frustum: FrustumShape,
+    /// BEV grid columns (x cells).
+    pub nx: usize,
+    /// BEV grid rows (y cells).
+    pub ny: usize,
+    /// Flat frustum index of each kept point, in cell order.
+    pub point_index: Vec<u32>,
+    /// BEV cell `y·nx + x` of each kept point; non-decreasing.
+    pub cell_index: Vec<u32>,
+    /// Start offset of each run of equal cells in `point_index`, followed by `point_index.len()`.
+    pub interval_starts: Vec<u32>,
+}
+
+impl LiftTable {
+    /// Builds a table from the cell of every frustum point in flat order (`None` = dropped).
+    ///
+    /// # Panics
+    /// If `cells` does not yield exactly `frustum.len()` items or a cell is outside `nx·ny`.
+    pub fn from_cells(
+        frustum: FrustumShape,
+        nx: usize,
+        ny: usize,
+        cells: impl IntoIterator<Item = Option<u32>>,
+    ) -> Self {
+        let mut kept: Vec<(u32, u32)> = Vec::with_capacity(frustum.len());
+        let mut count = 0usize;
+        for (flat, cell) in cells.into_iter().enumerate() {
+            count += 1;
+            if let Some(cell) = cell {
+                assert!((cell as usize) < nx * ny, "cell {cell} outside {nx}×{ny} grid");
+                kept.push((cell, flat as u32));
+            }
+        }
+        assert_eq!(count, frustum.len(), "one cell entry per frustum point");
+        // Stable by construction: (cell, flat) pairs are unique, so sort_unstable is deterministic.
+        kept.sort_unstable();
+        let mut interval_starts = Vec::new();
+        let mut previous = None;
+        for (offset, (cell, _)) in kept.iter().enumerate() {
+            if previous != Some(*cell) {
+                interval_starts.push(offset as u32);
+                previous = Some(*cell);
+            }
+        }
+        interval_starts.push(kept.len() as u32);
+        let (cell_index, point_index) = kept.into_iter().unzip();
+        Self { frustum, nx, ny, point_index, cell_index, interval_starts }
+    }
+
+    /// Number of kept frustum points.
+    pub fn kept(&self) -> usize {
+        self.point_index.len()
+    }
+
+    /// Number of distinct occupied BEV cells.
+    pub fn occupied_cells(&self) -> usize {
+        self.interval_starts.len().saturating_sub(1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sorts_by_cell_and_marks_intervals() {
+        let shape = FrustumShape { bins: 2, rows: 1, cols: 3 };
+        let cells = [Some(5), None, Some(2), Some(5), Some(2), None];
+        let table = LiftTable::from_cells(shape, 3, 2, cells);
+        assert_eq!(table.cell_index, vec![2, 2, 5, 5]);
+        assert_eq!(table.point_index, vec![2, 4, 0, 3]);
+        assert_eq!(table.interval_starts, vec![0, 2, 4]);
+        assert_eq!(table.occupied_cells(), 2);
+        assert_eq!(shape.pixel_of(4), 1);
+    }
+}
