@@ -1,0 +1,3 @@
+//! Data: dataset readers and the synthetic roadside scene generator.
+
+pub mod synth;
