@@ -4,9 +4,15 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod synth;
+
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
-#[command(name = "bevheight", version, about = "Roadside BEVHeight / BEVHeight++ 3D detection")]
+#[command(
+    name = "bevheight",
+    version,
+    about = "Roadside BEVHeight / BEVHeight++ 3D detection"
+)]
 pub struct Cli {
     /// The job to run.
     #[command(subcommand)]
@@ -27,7 +33,7 @@ pub enum Command {
     /// Convert a dataset to a rosbag2.
     Convert(PendingArgs),
     /// Generate synthetic roadside scenes.
-    Synth(PendingArgs),
+    Synth(synth::SynthArgs),
     /// Train a model in burn.
     Train(PendingArgs),
     /// Import an official PyTorch checkpoint.
@@ -59,12 +65,12 @@ pub fn init_tracing() {
 /// Dispatches a parsed command line to its job and returns the process exit code.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let name = match cli.command {
+        Command::Synth(args) => return synth::run(&args),
         Command::Node(_) => "node",
         Command::Detect(_) => "detect",
         Command::Replay(_) => "replay",
         Command::Eval(_) => "eval",
         Command::Convert(_) => "convert",
-        Command::Synth(_) => "synth",
         Command::Train(_) => "train",
         Command::Import(_) => "import",
         Command::Bench(_) => "bench",
