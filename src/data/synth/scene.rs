@@ -180,6 +180,9 @@ fn candidate<R: Rng>(rng: &mut R, x: &Intersection, u: f64, v: f64) -> Option<Ca
     let region = x.region(u, v);
     match region {
         Region::Lot => None,
+        // Sidewalks cover much of the image; thin them so vehicles stay the majority, as on real
+        // roadside data.
+        Region::Sidewalk if !rng.random_bool(0.35) => None,
         Region::Sidewalk => {
             let class = if rng.random_bool(0.85) {
                 SynthClass::Pedestrian
