@@ -4,9 +4,16 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod bench;
+pub mod calib;
+
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
-#[command(name = "bevheight", version, about = "Roadside BEVHeight / BEVHeight++ 3D detection")]
+#[command(
+    name = "bevheight",
+    version,
+    about = "Roadside BEVHeight / BEVHeight++ 3D detection"
+)]
 pub struct Cli {
     /// The job to run.
     #[command(subcommand)]
@@ -33,7 +40,11 @@ pub enum Command {
     /// Import an official PyTorch checkpoint.
     Import(PendingArgs),
     /// Benchmarks that print a table.
-    Bench(PendingArgs),
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+    /// Inspect and validate calibration files.
+    #[command(subcommand)]
+    Calib(calib::CalibCommand),
     /// Run the embedded default model on a shipped scene.
     Demo(PendingArgs),
 }
@@ -67,7 +78,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Synth(_) => "synth",
         Command::Train(_) => "train",
         Command::Import(_) => "import",
-        Command::Bench(_) => "bench",
+        Command::Bench(cmd) => return bench::run(cmd),
+        Command::Calib(cmd) => return calib::run(cmd),
         Command::Demo(_) => "demo",
     };
     Ok(not_built(name))

@@ -38,6 +38,9 @@ impl FrustumShape {
     }
 }
 
+/// Marker for a frustum point that lands in no BEV cell.
+pub const DROPPED: u32 = u32::MAX;
+
 /// An immutable lift table: kept frustum points sorted by their BEV cell.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiftTable {
@@ -66,29 +69,60 @@ impl LiftTable {
         ny: usize,
         cells: impl IntoIterator<Item = Option<u32>>,
     ) -> Self {
-        let mut kept: Vec<(u32, u32)> = Vec::with_capacity(frustum.len());
-        let mut count = 0usize;
-        for (flat, cell) in cells.into_iter().enumerate() {
-            count += 1;
-            if let Some(cell) = cell {
-                assert!((cell as usize) < nx * ny, "cell {cell} outside {nx}×{ny} grid");
-                kept.push((cell, flat as u32));
+        let dense: Vec<u32> = cells.into_iter().map(|c| c.unwrap_or(DROPPED)).collect();
+        Self::from_cell_slice(frustum, nx, ny, &dense)
+    }
+
+    /// Builds a table from a dense per-point cell array (`DROPPED` = not kept), by a stable
+    /// counting sort over cells: O(points + cells), points keep their flat order within a cell.
+    ///
+    /// # Panics
+    /// If `cells.len() != frustum.len()` or a kept cell is outside `nx·ny`.
+    pub fn from_cell_slice(frustum: FrustumShape, nx: usize, ny: usize, cells: &[u32]) -> Self {
+        assert_eq!(
+            cells.len(),
+            frustum.len(),
+            "one cell entry per frustum point"
+        );
+        let n_cells = nx * ny;
+        let mut counts = vec![0u32; n_cells + 1];
+        for &cell in cells {
+            if cell != DROPPED {
+                assert!(
+                    (cell as usize) < n_cells,
+                    "cell {cell} outside {nx}×{ny} grid"
+                );
+                counts[cell as usize + 1] += 1;
             }
         }
-        assert_eq!(count, frustum.len(), "one cell entry per frustum point");
-        // Stable by construction: (cell, flat) pairs are unique, so sort_unstable is deterministic.
-        kept.sort_unstable();
         let mut interval_starts = Vec::new();
-        let mut previous = None;
-        for (offset, (cell, _)) in kept.iter().enumerate() {
-            if previous != Some(*cell) {
-                interval_starts.push(offset as u32);
-                previous = Some(*cell);
+        for c in 0..n_cells {
+            if counts[c + 1] > 0 {
+                interval_starts.push(counts[c]);
+            }
+            counts[c + 1] += counts[c];
+        }
+        let kept = counts[n_cells] as usize;
+        interval_starts.push(kept as u32);
+        let mut next = counts;
+        let mut point_index = vec![0u32; kept];
+        let mut cell_index = vec![0u32; kept];
+        for (flat, &cell) in cells.iter().enumerate() {
+            if cell != DROPPED {
+                let slot = &mut next[cell as usize];
+                point_index[*slot as usize] = flat as u32;
+                cell_index[*slot as usize] = cell;
+                *slot += 1;
             }
         }
-        interval_starts.push(kept.len() as u32);
-        let (cell_index, point_index) = kept.into_iter().unzip();
-        Self { frustum, nx, ny, point_index, cell_index, interval_starts }
+        Self {
+            frustum,
+            nx,
+            ny,
+            point_index,
+            cell_index,
+            interval_starts,
+        }
     }
 
     /// Number of kept frustum points.
@@ -108,7 +142,11 @@ mod tests {
 
     #[test]
     fn sorts_by_cell_and_marks_intervals() {
-        let shape = FrustumShape { bins: 2, rows: 1, cols: 3 };
+        let shape = FrustumShape {
+            bins: 2,
+            rows: 1,
+            cols: 3,
+        };
         let cells = [Some(5), None, Some(2), Some(5), Some(2), None];
         let table = LiftTable::from_cells(shape, 3, 2, cells);
         assert_eq!(table.cell_index, vec![2, 2, 5, 5]);

@@ -1,0 +1,101 @@
+//! The `bevheight calib` and `bench geometry` front doors, run as a user would.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bevheight"))
+}
+
+fn sample(name: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("calib")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+#[test]
+fn calib_show_prints_pose_height_and_horizon() {
+    for file in [
+        "roadside_example.yaml",
+        "dair-v2x-i/calib/camera_intrinsic/000000.json",
+    ] {
+        let out = bin()
+            .args(["calib", "show", &sample(file)])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert!(text.contains("pitch 12.000° (down)"), "{text}");
+        assert!(text.contains("roll 1.300°"), "{text}");
+        assert!(
+            text.contains("6.1000 m above the reference plane"),
+            "{text}"
+        );
+        // Horizon: the optical axis is 12° down, so the horizon is fy·tan(12°) ≈ 463 px above cy.
+        let row: f64 = text
+            .lines()
+            .find_map(|l| l.strip_prefix("horizon row: "))
+            .and_then(|l| l.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .expect("horizon row line");
+        assert!(
+            (row - (545.5 - 2176.75 * 12f64.to_radians().tan())).abs() < 15.0,
+            "{row}"
+        );
+    }
+}
+
+#[test]
+fn calib_check_exits_one_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.yaml");
+    std::fs::write(&bad, "image_width: 1920\nimage_height: 1080\ncamera_matrix: [0, 0, 960, 0, 2000, 540, 0, 0, 1]\n").unwrap();
+    let out = bin()
+        .args(["calib", "check", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("INVALID") && text.contains("camera_matrix") && text.contains("positive"),
+        "{text}"
+    );
+    let good = bin()
+        .args(["calib", "check", &sample("camera_info_example.yaml")])
+        .output()
+        .unwrap();
+    assert!(good.status.success());
+    assert!(
+        String::from_utf8(good.stdout)
+            .unwrap()
+            .contains("no extrinsics")
+    );
+}
+
+#[test]
+fn unbuilt_jobs_say_so_and_fail() {
+    let out = bin().args(["node"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not built yet"));
+}
+
+#[test]
+fn bench_geometry_prints_a_table() {
+    let out = bin()
+        .args(["bench", "geometry", "--iterations", "2"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("| BEVHeight 90 h-bins, 128×128 | 466560 |"),
+        "{text}"
+    );
+    assert!(text.contains("202 d + 80 h bins"), "{text}");
+}

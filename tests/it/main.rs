@@ -1,0 +1,6 @@
+//! The one integration-test binary: one module per feature (linking the crate once).
+
+mod calib_files;
+mod cli_calib;
+mod geometry_golden;
+mod geometry_random;
