@@ -4,3 +4,4 @@
 //! above the `ros` module is ROS-agnostic and shared by the node and every CLI front end.
 
 pub mod cli;
+pub mod eval;

@@ -1,0 +1,91 @@
+//! Errors of the evaluation module: every variant names the file (and line/field) at fault.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong while loading labels, evaluating or writing results.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A file or folder could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path that failed.
+        path: PathBuf,
+        /// The underlying I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A folder argument does not exist or is not a folder.
+    #[error("{path}: not a folder")]
+    NotADirectory {
+        /// The path given.
+        path: PathBuf,
+    },
+    /// The prediction folder holds no `NNNNNN.txt` file.
+    #[error("{path}: no prediction files named NNNNNN.txt")]
+    NoFrames {
+        /// The prediction folder.
+        path: PathBuf,
+    },
+    /// A prediction file has no ground-truth file of the same name.
+    #[error("{pred}: no ground-truth counterpart ({gt} does not exist)")]
+    MissingGroundTruth {
+        /// The prediction file.
+        pred: PathBuf,
+        /// The ground-truth file that was looked for.
+        gt: PathBuf,
+    },
+    /// A label line has the wrong number of fields.
+    #[error("{path}:{line}: expected {expected} fields, found {found}")]
+    FieldCount {
+        /// The label file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What was expected, in words (e.g. "15 or 16").
+        expected: &'static str,
+        /// How many whitespace-separated fields the line has.
+        found: usize,
+    },
+    /// A field of a label line is not a valid (finite) number.
+    #[error(
+        "{path}:{line}: field `{field}` (column {column}): cannot parse {value:?} as a finite number"
+    )]
+    BadField {
+        /// The label file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// KITTI name of the field (e.g. `rotation_y`).
+        field: &'static str,
+        /// 1-based column number.
+        column: usize,
+        /// The text found there.
+        value: String,
+    },
+    /// A class name that the official evaluator does not know.
+    #[error("unknown class {0:?} (expected Car, Pedestrian, Cyclist or Bus)")]
+    UnknownClass(String),
+    /// The class list is empty.
+    #[error("no class to evaluate")]
+    NoClasses,
+    /// Drawing a precision–recall plot failed.
+    #[error("plot {path}: {message}")]
+    Plot {
+        /// The PNG being drawn.
+        path: PathBuf,
+        /// What the plotting backend reported.
+        message: String,
+    },
+    /// Writing the JSON failed.
+    #[error("{path}: {source}")]
+    Json {
+        /// The JSON path.
+        path: PathBuf,
+        /// The serialisation error.
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+/// Shorthand result type of the evaluation module.
+pub type Result<T> = std::result::Result<T, EvalError>;
