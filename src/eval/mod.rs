@@ -5,13 +5,33 @@
 //! - [`label`]: KITTI label / prediction text files.
 //! - [`frames`]: pairs the prediction folder with the ground-truth folder.
 //! - [`iou`]: 2D, rotated BEV and 3D overlaps (exact polygon clipping, `f64`).
+//! - [`kitti`]: the official matching, statistics and precision curves.
+//! - [`report`]: AP numbers, the JSON and the printed tables.
+//! - [`plot`]: precision–recall PNGs.
 
 pub mod error;
 pub mod frames;
 pub mod iou;
+pub mod kitti;
 pub mod label;
+pub mod plot;
+pub mod report;
 
 pub use error::{EvalError, Result};
 pub use frames::{Frame, load_frames};
+pub use kitti::{Class, Evaluation, Metric, Overlap, evaluate};
 pub use label::{KittiObject, LabelKind};
+pub use report::{Report, Sampling};
 
+/// Loads `gt_dir` / `pred_dir` and evaluates `classes` (the whole official `kitti_eval`).
+pub fn evaluate_dirs(
+    gt_dir: &std::path::Path,
+    pred_dir: &std::path::Path,
+    classes: &[Class],
+) -> Result<Report> {
+    if classes.is_empty() {
+        return Err(EvalError::NoClasses);
+    }
+    let frames = load_frames(gt_dir, pred_dir)?;
+    Ok(Report::new(evaluate(&frames, classes)))
+}
