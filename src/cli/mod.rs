@@ -4,9 +4,15 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod eval;
+
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
-#[command(name = "bevheight", version, about = "Roadside BEVHeight / BEVHeight++ 3D detection")]
+#[command(
+    name = "bevheight",
+    version,
+    about = "Roadside BEVHeight / BEVHeight++ 3D detection"
+)]
 pub struct Cli {
     /// The job to run.
     #[command(subcommand)]
@@ -23,7 +29,7 @@ pub enum Command {
     /// Replay a rosbag2 through the detector.
     Replay(PendingArgs),
     /// Evaluate detections (KITTI / DAIR-V2X-I AP).
-    Eval(PendingArgs),
+    Eval(eval::EvalArgs),
     /// Convert a dataset to a rosbag2.
     Convert(PendingArgs),
     /// Generate synthetic roadside scenes.
@@ -62,7 +68,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Node(_) => "node",
         Command::Detect(_) => "detect",
         Command::Replay(_) => "replay",
-        Command::Eval(_) => "eval",
+        Command::Eval(args) => return eval::run(args),
         Command::Convert(_) => "convert",
         Command::Synth(_) => "synth",
         Command::Train(_) => "train",
