@@ -1,5 +1,7 @@
 //! `bevheight eval`: evaluation jobs.
 
+#![deny(missing_docs)]
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 

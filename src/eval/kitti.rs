@@ -10,7 +10,7 @@
 //!   pass (`compute_fp = true`, once per score threshold) matches to the highest overlap and
 //!   counts TP / FP / FN and the orientation similarity.
 //! - [`get_thresholds`]: up to 41 score thresholds at evenly spaced recall.
-//! - [`eval_class`]: precision / recall / AOS curves with the running maximum from the right.
+//! - [`eval_curve`] (`eval_class`): precision / recall / AOS curves with the running maximum from the right.
 //! - [`map_r40`] and [`map_r11`]: `get_mAP_R40` and `get_mAP`.
 
 use super::frames::Frame;
@@ -204,7 +204,8 @@ pub struct Cleaned {
     pub dontcare: Vec<[f64; 4]>,
 }
 
-/// The official `clean_data` for one frame, class and difficulty (0, 1, 2).
+/// The official `clean_data` for one frame, class and difficulty (0 easy, 1 moderate,
+/// 2 hard; any other value panics).
 pub fn clean_data(
     gt: &[KittiObject],
     det: &[KittiObject],

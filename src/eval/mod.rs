@@ -8,6 +8,18 @@
 //! - [`kitti`]: the official matching, statistics and precision curves.
 //! - [`report`]: AP numbers, the JSON and the printed tables.
 //! - [`plot`]: precision–recall PNGs.
+//!
+//! It reproduces the official numbers (checked against the golden `results.json` to within
+//! 1e-6 AP). Where it departs from the official code, it does so only for input the official
+//! code crashes on or silently guesses about:
+//! - Overlaps are exact `f64` (the official rotated IoU is `float32`), and two identical
+//!   boxes give IoU 1 (the official kernel can give 0).
+//! - A prediction line must carry a score (16 fields); every line must have 15 or 16 fields
+//!   and finite numbers; blank lines are skipped. Errors name the file, line and field.
+//! - A ground-truth frame with no object does not stop the AOS check ([`kitti::aos_is_computed`]).
+//! - A NaN AP (0/0 precision, as numpy would give) is written as JSON `null`.
+
+#![deny(missing_docs)]
 
 pub mod error;
 pub mod frames;
