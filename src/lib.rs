@@ -5,4 +5,5 @@
 
 pub mod calib;
 pub mod cli;
+pub mod eval;
 pub mod geometry;

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod calib;
+pub mod eval;
 
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
@@ -30,7 +31,7 @@ pub enum Command {
     /// Replay a rosbag2 through the detector.
     Replay(PendingArgs),
     /// Evaluate detections (KITTI / DAIR-V2X-I AP).
-    Eval(PendingArgs),
+    Eval(eval::EvalArgs),
     /// Convert a dataset to a rosbag2.
     Convert(PendingArgs),
     /// Generate synthetic roadside scenes.
@@ -73,7 +74,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Node(_) => "node",
         Command::Detect(_) => "detect",
         Command::Replay(_) => "replay",
-        Command::Eval(_) => "eval",
+        Command::Eval(args) => return eval::run(args),
         Command::Convert(_) => "convert",
         Command::Synth(_) => "synth",
         Command::Train(_) => "train",

@@ -2,5 +2,7 @@
 
 mod calib_files;
 mod cli_calib;
+mod eval_cli;
+mod eval_golden;
 mod geometry_golden;
 mod geometry_random;
