@@ -6,4 +6,5 @@
 pub mod calib;
 pub mod cli;
 pub mod eval;
+pub mod frame;
 pub mod geometry;

@@ -4,5 +4,6 @@ mod calib_files;
 mod cli_calib;
 mod eval_cli;
 mod eval_golden;
+mod frame_decode;
 mod geometry_golden;
 mod geometry_random;
