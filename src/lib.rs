@@ -8,3 +8,4 @@ pub mod cli;
 pub mod eval;
 pub mod frame;
 pub mod geometry;
+pub mod live;

@@ -7,3 +7,4 @@ mod eval_golden;
 mod frame_decode;
 mod geometry_golden;
 mod geometry_random;
+mod live_calibration;
