@@ -117,7 +117,8 @@ pub fn intrinsics_from_camera_info(info: &CameraInfoFields<'_>) -> Result<Intrin
 }
 
 fn roi_is_partial(roi: &Roi, info: &CameraInfoFields<'_>) -> bool {
-    let full = roi.width == 0 && roi.height == 0 || (roi.width == info.width && roi.height == info.height);
+    let full =
+        roi.width == 0 && roi.height == 0 || (roi.width == info.width && roi.height == info.height);
     !(full && roi.x_offset == 0 && roi.y_offset == 0)
 }
 
@@ -129,8 +130,7 @@ pub fn intrinsics_differ(a: &Intrinsics, b: &Intrinsics) -> bool {
         || a.distortion.model != b.distortion.model
         || a.distortion.coefficients.len() != b.distortion.coefficients.len()
         || a.k.iter().zip(b.k.iter()).any(|(x, y)| !close(*x, *y))
-        || a
-            .distortion
+        || a.distortion
             .coefficients
             .iter()
             .zip(&b.distortion.coefficients)

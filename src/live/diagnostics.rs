@@ -225,13 +225,19 @@ impl Diagnostics {
             (Level::Error, format!("waiting for {}", waiting.join("; ")))
         } else if !self.qos_mismatch.is_empty() {
             let topics: Vec<&str> = self.qos_mismatch.keys().map(String::as_str).collect();
-            (Level::Warn, format!("QoS mismatch on {}", topics.join(", ")))
+            (
+                Level::Warn,
+                format!("QoS mismatch on {}", topics.join(", ")),
+            )
         } else if let Some(e) = build_error {
             (Level::Warn, format!("geometry rebuild failed: {e}"))
         } else if !self.recent_problems.is_empty() {
             (
                 Level::Warn,
-                format!("{} malformed inputs in the window", self.recent_problems.len()),
+                format!(
+                    "{} malformed inputs in the window",
+                    self.recent_problems.len()
+                ),
             )
         } else {
             (Level::Ok, format!("running at {rate:.1} Hz"))
@@ -265,7 +271,11 @@ mod tests {
         assert_eq!(d.latency_percentile_ns(95.0), Some(95_000_000));
         d.record_latency(1_000_000_000);
         assert_eq!(d.latency_percentile_ns(100.0), Some(1_000_000_000));
-        assert_eq!(d.latency_percentile_ns(1.0), Some(2_000_000), "oldest sample evicted");
+        assert_eq!(
+            d.latency_percentile_ns(1.0),
+            Some(2_000_000),
+            "oldest sample evicted"
+        );
     }
 
     #[test]
@@ -288,14 +298,20 @@ mod tests {
         d.record_input(S);
         d.record_input(2 * S);
         let r = d.report(2 * S);
-        assert_eq!((r.level, r.get("extrinsics_source")), (Level::Ok, Some("tf")));
+        assert_eq!(
+            (r.level, r.get("extrinsics_source")),
+            (Level::Ok, Some("tf"))
+        );
         d.record_malformed("unknown_encoding", 2 * S);
         d.record_drop("superseded");
         let r = d.report(2 * S);
         assert_eq!(r.level, Level::Warn);
         assert_eq!(r.get("malformed.unknown_encoding"), Some("1"));
         assert_eq!(r.get("dropped.superseded"), Some("1"));
-        d.set_qos_mismatch("image", Some("publisher best effort, reader reliable".into()));
+        d.set_qos_mismatch(
+            "image",
+            Some("publisher best effort, reader reliable".into()),
+        );
         let r = d.report(2 * S);
         assert!(r.message.contains("QoS mismatch on image"), "{}", r.message);
         assert_eq!(r.get("qos_mismatch"), Some("true"));

@@ -265,7 +265,10 @@ pub fn apply_pose_parameters(
                 if range.contains(v) {
                     values[i] = Some(v);
                 } else {
-                    problems.push(format!("{name} = {v} is outside {} {unit}", range.describe()));
+                    problems.push(format!(
+                        "{name} = {v} is outside {} {unit}",
+                        range.describe()
+                    ));
                 }
             }
             None if *value == ParamValue::NotSet => {
@@ -326,7 +329,10 @@ mod tests {
             .unwrap();
         assert_eq!((pose.pitch_deg, pose.z, pose.roll_deg), (14.5, 7.0, 0.0));
         let none = [("score_threshold", ParamValue::Double(0.3))];
-        assert_eq!(apply_pose_parameters(Some(&BASE), &none, &PoseLimits::default()), Ok(None));
+        assert_eq!(
+            apply_pose_parameters(Some(&BASE), &none, &PoseLimits::default()),
+            Ok(None)
+        );
     }
 
     #[test]

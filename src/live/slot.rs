@@ -150,7 +150,10 @@ impl<T> LatestSlot<T> {
     }
 
     fn fresh(&self, (stamp, item): (i64, T), now_ns: i64) -> Option<(i64, T)> {
-        if self.max_age_ns.is_some_and(|max| now_ns.saturating_sub(stamp) > max) {
+        if self
+            .max_age_ns
+            .is_some_and(|max| now_ns.saturating_sub(stamp) > max)
+        {
             self.drop_one(DropCause::Stale);
             None
         } else {

@@ -104,19 +104,21 @@ fn parse_list(
 ) -> Result<Vec<Source>, Rejection> {
     let mut out = Vec::new();
     for name in names {
-        let source = Source::from_name(name).filter(|s| allowed(*s)).ok_or_else(|| {
-            Rejection::new(
-                "precedence_invalid",
-                format!(
-                    "calibration.precedence.{kind}: `{name}` is not a {kind} source (use {})",
-                    if kind == "intrinsics" {
-                        "camera_info, file"
-                    } else {
-                        "parameters, tf, file"
-                    }
-                ),
-            )
-        })?;
+        let source = Source::from_name(name)
+            .filter(|s| allowed(*s))
+            .ok_or_else(|| {
+                Rejection::new(
+                    "precedence_invalid",
+                    format!(
+                        "calibration.precedence.{kind}: `{name}` is not a {kind} source (use {})",
+                        if kind == "intrinsics" {
+                            "camera_info, file"
+                        } else {
+                            "parameters, tf, file"
+                        }
+                    ),
+                )
+            })?;
         if out.contains(&source) {
             return Err(Rejection::new(
                 "precedence_invalid",
@@ -140,7 +142,12 @@ mod tests {
 
     #[test]
     fn names_round_trip_and_lists_are_checked() {
-        for s in [Source::File, Source::CameraInfo, Source::Tf, Source::Parameters] {
+        for s in [
+            Source::File,
+            Source::CameraInfo,
+            Source::Tf,
+            Source::Parameters,
+        ] {
             assert_eq!(Source::from_name(s.name()), Some(s));
         }
         let p = Precedence::from_names(&["camera_info", "file"], &["tf", "parameters"]).unwrap();

@@ -23,7 +23,9 @@ use super::camera_info::{CameraInfoFields, intrinsics_differ, intrinsics_from_ca
 use super::pose_params::{ParamValue, PoseLimits, SetParametersResult, apply_pose_parameters};
 use super::rejection::Rejection;
 use super::source::{Precedence, Source};
-use crate::calib::{self, Calibration, CalibrationFile, CameraPose, Extrinsics, Intrinsics, validate};
+use crate::calib::{
+    self, Calibration, CalibrationFile, CameraPose, Extrinsics, Intrinsics, validate,
+};
 use crate::geometry::{Geometry, GeometryConfig};
 
 /// Below these differences an extrinsics update is not a change (TF jitter, float noise).
@@ -49,7 +51,10 @@ impl ChangeThreshold {
     pub fn is_change(&self, a: &Extrinsics, b: &Extrinsics) -> bool {
         let (ta, tb) = (a.camera_to_road.translation, b.camera_to_road.translation);
         let dt = (ta.vector - tb.vector).norm();
-        let dr = a.camera_to_road.rotation.angle_to(&b.camera_to_road.rotation);
+        let dr = a
+            .camera_to_road
+            .rotation
+            .angle_to(&b.camera_to_road.rotation);
         dt > self.translation_m || dr > self.rotation_rad
     }
 }
@@ -268,7 +273,11 @@ impl CalibrationStore {
     }
 
     /// Intrinsics from any intrinsics source, validated.
-    pub fn set_intrinsics(&self, source: Source, intrinsics: Intrinsics) -> Result<Update, Rejection> {
+    pub fn set_intrinsics(
+        &self,
+        source: Source,
+        intrinsics: Intrinsics,
+    ) -> Result<Update, Rejection> {
         let mut state = lock(&self.state);
         check_intrinsics(source, &intrinsics).map_err(|r| count(&mut state, r))?;
         self.put_intrinsics(&mut state, source, intrinsics)
@@ -276,7 +285,11 @@ impl CalibrationStore {
 
     /// Extrinsics from any extrinsics source, validated (finite, camera above the reference
     /// plane; for [`Source::Parameters`] also the pose limits).
-    pub fn set_extrinsics(&self, source: Source, extrinsics: Extrinsics) -> Result<Update, Rejection> {
+    pub fn set_extrinsics(
+        &self,
+        source: Source,
+        extrinsics: Extrinsics,
+    ) -> Result<Update, Rejection> {
         let mut state = lock(&self.state);
         self.check_extrinsics(source, &extrinsics)
             .map_err(|r| count(&mut state, r))?;
@@ -310,7 +323,9 @@ impl CalibrationStore {
             .intrinsics
             .get(&Source::File)
             .is_none_or(|old| intrinsics_differ(old, &file.intrinsics));
-        state.intrinsics.insert(Source::File, file.intrinsics.clone());
+        state
+            .intrinsics
+            .insert(Source::File, file.intrinsics.clone());
         if let Some(e) = file.extrinsics {
             changed |= state
                 .extrinsics
@@ -372,14 +387,20 @@ impl CalibrationStore {
     /// parameters hold, else from the effective extrinsics, else it must give all six.
     pub fn set_pose_parameters(&self, set: &[(&str, ParamValue)]) -> SetParametersResult {
         let mut state = lock(&self.state);
-        let base = state
-            .pose_params
-            .or_else(|| state.effective.as_ref().map(|e| e.calibration.extrinsics.pose()));
+        let base = state.pose_params.or_else(|| {
+            state
+                .effective
+                .as_ref()
+                .map(|e| e.calibration.extrinsics.pose())
+        });
         let pose = match apply_pose_parameters(base.as_ref(), set, &self.config.pose_limits) {
             Ok(Some(pose)) => pose,
             Ok(None) => return SetParametersResult::ok(),
             Err(reason) => {
-                count(&mut state, Rejection::new("pose_parameters_invalid", reason.clone()));
+                count(
+                    &mut state,
+                    Rejection::new("pose_parameters_invalid", reason.clone()),
+                );
                 return SetParametersResult::refused(reason);
             }
         };
@@ -425,8 +446,13 @@ impl CalibrationStore {
         }
     }
 
-    fn has_ranked<V>(&self, map: &BTreeMap<Source, V>, rank: fn(&Precedence, Source) -> Option<usize>) -> bool {
-        map.keys().any(|s| rank(&self.config.precedence, *s).is_some())
+    fn has_ranked<V>(
+        &self,
+        map: &BTreeMap<Source, V>,
+        rank: fn(&Precedence, Source) -> Option<usize>,
+    ) -> bool {
+        map.keys()
+            .any(|s| rank(&self.config.precedence, *s).is_some())
     }
 
     fn check_extrinsics(&self, source: Source, e: &Extrinsics) -> Result<(), Rejection> {
@@ -441,7 +467,10 @@ impl CalibrationStore {
         if t.iter().chain(q.iter()).any(|v| !v.is_finite()) {
             return Err(Rejection::new(
                 "extrinsics_not_finite",
-                format!("{} extrinsics are not finite (translation {t:?}, rotation {q:?})", source.name()),
+                format!(
+                    "{} extrinsics are not finite (translation {t:?}, rotation {q:?})",
+                    source.name()
+                ),
             ));
         }
         validate::camera_height(Path::new(source.name()), "camera_to_road", &t)
@@ -455,7 +484,12 @@ impl CalibrationStore {
         Ok(())
     }
 
-    fn put_intrinsics(&self, state: &mut State, source: Source, intrinsics: Intrinsics) -> Result<Update, Rejection> {
+    fn put_intrinsics(
+        &self,
+        state: &mut State,
+        source: Source,
+        intrinsics: Intrinsics,
+    ) -> Result<Update, Rejection> {
         if state
             .intrinsics
             .get(&source)
@@ -468,7 +502,12 @@ impl CalibrationStore {
         Ok(self.commit(state, before, true))
     }
 
-    fn put_extrinsics(&self, state: &mut State, source: Source, extrinsics: Extrinsics) -> Result<Update, Rejection> {
+    fn put_extrinsics(
+        &self,
+        state: &mut State,
+        source: Source,
+        extrinsics: Extrinsics,
+    ) -> Result<Update, Rejection> {
         if state
             .extrinsics
             .get(&source)
@@ -575,7 +614,10 @@ fn rebuild_worker(shared: &Shared, config: &GeometryConfig) {
                 if let Some(r) = queue.request.take() {
                     break r;
                 }
-                queue = shared.wake.wait(queue).unwrap_or_else(PoisonError::into_inner);
+                queue = shared
+                    .wake
+                    .wait(queue)
+                    .unwrap_or_else(PoisonError::into_inner);
             }
         };
         let built = catch_unwind(AssertUnwindSafe(|| {

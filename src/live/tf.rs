@@ -317,7 +317,12 @@ impl TfBuffer {
     /// The transform `target ← source` at `stamp_ns` (0 = latest): maps source coordinates to
     /// target coordinates. For the camera: `lookup(road_frame, camera_optical_frame, stamp)` is
     /// the camera-to-road extrinsics.
-    pub fn lookup(&self, target: &str, source: &str, stamp_ns: i64) -> Result<Isometry3<f64>, TfError> {
+    pub fn lookup(
+        &self,
+        target: &str,
+        source: &str,
+        stamp_ns: i64,
+    ) -> Result<Isometry3<f64>, TfError> {
         let (target, source) = (strip(target), strip(source));
         for frame in [target, source] {
             if !self.has_frame(frame) {
@@ -478,21 +483,38 @@ mod tests {
         let cause = |b: &mut TfBuffer, t: StampedTransform, s: bool| {
             b.set_transform(&t, s).unwrap_err().cause()
         };
-        assert_eq!(cause(&mut buf, tf("", "a", 1, [0.0; 3], id), false), "tf_empty_frame_id");
-        assert_eq!(cause(&mut buf, tf("a", "/a", 1, [0.0; 3], id), false), "tf_self_transform");
+        assert_eq!(
+            cause(&mut buf, tf("", "a", 1, [0.0; 3], id), false),
+            "tf_empty_frame_id"
+        );
+        assert_eq!(
+            cause(&mut buf, tf("a", "/a", 1, [0.0; 3], id), false),
+            "tf_self_transform"
+        );
         assert_eq!(
             cause(&mut buf, tf("a", "b", 1, [f64::NAN, 0.0, 0.0], id), false),
             "tf_not_finite"
         );
         assert_eq!(
-            cause(&mut buf, tf("a", "b", 1, [0.0; 3], [0.0, 0.0, 0.0, 1.1]), false),
+            cause(
+                &mut buf,
+                tf("a", "b", 1, [0.0; 3], [0.0, 0.0, 0.0, 1.1]),
+                false
+            ),
             "tf_non_unit_quaternion"
         );
         buf.set_transform(&tf("a", "b", 20_000_000_000, [0.0; 3], id), false)
             .unwrap();
-        assert_eq!(cause(&mut buf, tf("a", "b", 1, [0.0; 3], id), false), "tf_old_data");
-        buf.set_transform(&tf("a", "s", 0, [0.0; 3], id), true).unwrap();
-        assert_eq!(cause(&mut buf, tf("a", "s", 5, [0.0; 3], id), false), "tf_static_conflict");
+        assert_eq!(
+            cause(&mut buf, tf("a", "b", 1, [0.0; 3], id), false),
+            "tf_old_data"
+        );
+        buf.set_transform(&tf("a", "s", 0, [0.0; 3], id), true)
+            .unwrap();
+        assert_eq!(
+            cause(&mut buf, tf("a", "s", 5, [0.0; 3], id), false),
+            "tf_static_conflict"
+        );
     }
 
     #[test]
@@ -508,6 +530,9 @@ mod tests {
         };
         assert_eq!(h.len(), 11);
         assert_eq!(h.front().map(|s| s.stamp_ns), Some(4_000));
-        assert_eq!(buf.lookup("a", "b", 3_000).unwrap_err().cause(), "tf_extrapolation");
+        assert_eq!(
+            buf.lookup("a", "b", 3_000).unwrap_err().cause(),
+            "tf_extrapolation"
+        );
     }
 }

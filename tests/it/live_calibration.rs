@@ -79,7 +79,11 @@ fn snapshots_match(a: &Geometry, b: &Geometry) {
     assert_eq!(a.calibration, b.calibration);
     assert_eq!(a.camera, b.camera);
     assert_eq!(a.frustums, b.frustums);
-    assert_eq!(a.tables, b.tables, "lift tables of generation {}", a.generation);
+    assert_eq!(
+        a.tables, b.tables,
+        "lift tables of generation {}",
+        a.generation
+    );
     assert_eq!(a.mlp_input, b.mlp_input);
     assert_eq!(a.reference_height, b.reference_height);
 }
@@ -92,7 +96,10 @@ fn precedence_parameters_over_tf_over_file_and_camera_info_over_file() {
     assert!(store.current().is_none());
 
     // Intrinsics alone: kept, nothing to build yet.
-    assert_eq!(store.set_camera_info(&camera_info(K)), Ok(Update::Stored { by: None }));
+    assert_eq!(
+        store.set_camera_info(&camera_info(K)),
+        Ok(Update::Stored { by: None })
+    );
     assert!(store.status().waiting_for[0].starts_with("extrinsics"));
 
     // The file gives extrinsics (its intrinsics are shadowed by camera_info).
@@ -100,12 +107,19 @@ fn precedence_parameters_over_tf_over_file_and_camera_info_over_file() {
     assert!(store.wait_for_generation(g1, WAIT));
     let (calib, isrc, esrc) = store.calibration().unwrap();
     assert_eq!((isrc, esrc), (Source::CameraInfo, Source::File));
-    assert_eq!(calib.intrinsics.fx(), 2000.0, "camera_info K wins over the file's");
+    assert_eq!(
+        calib.intrinsics.fx(),
+        2000.0,
+        "camera_info K wins over the file's"
+    );
     assert_eq!(store.current().unwrap().generation, g1);
     assert!(store.status().waiting_for.is_empty());
 
     // The same CameraInfo again (it comes with every frame) is no change.
-    assert_eq!(store.set_camera_info(&camera_info(K)), Ok(Update::Unchanged));
+    assert_eq!(
+        store.set_camera_info(&camera_info(K)),
+        Ok(Update::Unchanged)
+    );
 
     // TF beats the file.
     let tf_extr = Extrinsics::from_pose(&pose(14.0));
@@ -128,9 +142,17 @@ fn precedence_parameters_over_tf_over_file_and_camera_info_over_file() {
     assert_eq!(esrc, Source::Parameters);
     let p = calib.extrinsics.pose();
     assert!((p.pitch_deg - 9.5).abs() < 1e-9);
-    assert!((p.z - 6.1).abs() < 1e-9, "a partial set starts from the effective pose");
+    assert!(
+        (p.z - 6.1).abs() < 1e-9,
+        "a partial set starts from the effective pose"
+    );
     let tf16 = Extrinsics::from_pose(&pose(16.0)).camera_to_road;
-    assert_eq!(store.set_tf(tf16), Ok(Update::Stored { by: Some(Source::Parameters) }));
+    assert_eq!(
+        store.set_tf(tf16),
+        Ok(Update::Stored {
+            by: Some(Source::Parameters)
+        })
+    );
     assert_eq!(store.generation(), g4);
 
     // Clearing the parameters hands the pose back to TF's newest value.
@@ -159,20 +181,36 @@ fn refused_updates_leave_the_old_calibration() {
     assert!(r.reason.contains("camera.pose.z = 250"), "{}", r.reason);
     assert!(!r.reason.contains("camera.pose.pitch ="), "{}", r.reason);
     let r = store.set_pose_parameters(&[("camera.pose.yaw", ParamValue::Bool(true))]);
-    assert!(!r.successful && r.reason.contains("must be a double"), "{}", r.reason);
+    assert!(
+        !r.successful && r.reason.contains("must be a double"),
+        "{}",
+        r.reason
+    );
     // A camera below the reference plane by TF.
-    let below = Extrinsics::from_pose(&CameraPose { z: -3.0, ..pose(12.0) });
-    assert_eq!(store.set_tf(below.camera_to_road).unwrap_err().cause, "extrinsics_below_plane");
+    let below = Extrinsics::from_pose(&CameraPose {
+        z: -3.0,
+        ..pose(12.0)
+    });
+    assert_eq!(
+        store.set_tf(below.camera_to_road).unwrap_err().cause,
+        "extrinsics_below_plane"
+    );
     // An uncalibrated CameraInfo.
     assert_eq!(
-        store.set_camera_info(&camera_info([0.0; 9])).unwrap_err().cause,
+        store
+            .set_camera_info(&camera_info([0.0; 9]))
+            .unwrap_err()
+            .cause,
         "camera_info_uncalibrated"
     );
 
     assert_eq!(store.generation(), g1);
     assert_eq!(store.pose_parameters(), None);
     let after = store.current().unwrap();
-    assert!(Arc::ptr_eq(&before, &after), "the snapshot was not replaced");
+    assert!(
+        Arc::ptr_eq(&before, &after),
+        "the snapshot was not replaced"
+    );
     assert!((store.calibration().unwrap().0.extrinsics.pose().pitch_deg - 12.0).abs() < 1e-9);
     let rejected = store.status().rejected;
     assert_eq!(rejected.get("pose_parameters_invalid"), Some(&2));
@@ -200,11 +238,19 @@ fn context_switches() -> Option<(u64, u64)> {
 fn pitch_changes_at_high_rate_never_block_or_tear_a_reader() {
     let config = GeometryConfig::dair_r50_102();
     let t = Instant::now();
-    let reference = Geometry::build(&file(12.0).complete(std::path::Path::new("mem")).unwrap(), &config, 1).unwrap();
+    let reference = Geometry::build(
+        &file(12.0).complete(std::path::Path::new("mem")).unwrap(),
+        &config,
+        1,
+    )
+    .unwrap();
     let build_time = t.elapsed();
     assert!(!reference.tables[0].point_index.is_empty());
     // The 1 ms bound below is meaningful only if a rebuild takes longer than that.
-    assert!(build_time > Duration::from_millis(1), "build took {build_time:?}");
+    assert!(
+        build_time > Duration::from_millis(1),
+        "build took {build_time:?}"
+    );
 
     let store = Arc::new(store(config));
     let g0 = generation(store.set_file(&file(12.0)).unwrap());
@@ -230,13 +276,20 @@ fn pitch_changes_at_high_rate_never_block_or_tear_a_reader() {
                 let g = store.current();
                 let dt = t.elapsed();
                 calls += 1;
-                let Some(g) = g else { panic!("a snapshot existed before the reader started") };
-                assert!(g.generation >= last_gen, "generation went back: {} after {last_gen}", g.generation);
+                let Some(g) = g else {
+                    panic!("a snapshot existed before the reader started")
+                };
+                assert!(
+                    g.generation >= last_gen,
+                    "generation went back: {} after {last_gen}",
+                    g.generation
+                );
                 if dt > max_raw {
                     max_raw = dt;
                 }
-                if dt > Duration::from_millis(1) {
-                    // A slow call counts unless the scheduler preempted this thread meanwhile.
+                if dt > Duration::from_micros(100) {
+                    // A slow call counts unless the scheduler preempted this thread since the
+                    // last check (the counter is read only here, so the loop stays cheap).
                     let now = context_switches().map_or(0, |c| c.1);
                     if now == nonvol && dt > max_unpreempted {
                         max_unpreempted = dt;
@@ -305,7 +358,10 @@ fn pitch_changes_at_high_rate_never_block_or_tear_a_reader() {
     if let Some(v) = voluntary {
         assert_eq!(v, 0, "the reader thread blocked {v} times");
     }
-    assert!(max_unpreempted < Duration::from_millis(1), "current() took {max_unpreempted:?}");
+    assert!(
+        max_unpreempted < Duration::from_millis(1),
+        "current() took {max_unpreempted:?}"
+    );
 
     // Every snapshot is internally consistent: it is exactly the build of its own calibration,
     // and that calibration is the one requested for its generation.
@@ -339,7 +395,9 @@ fn a_tf_lookup_feeds_the_store() {
     .unwrap();
     let store = store(small_config());
     store.set_camera_info(&camera_info(K)).unwrap();
-    let found = tf.lookup("road", "camera_optical_frame", 123_456_789).unwrap();
+    let found = tf
+        .lookup("road", "camera_optical_frame", 123_456_789)
+        .unwrap();
     let g = generation(store.set_tf(found).unwrap());
     assert!(store.wait_for_generation(g, WAIT));
     let snap = store.current().unwrap();

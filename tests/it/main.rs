@@ -8,3 +8,5 @@ mod frame_decode;
 mod geometry_golden;
 mod geometry_random;
 mod live_calibration;
+mod malformed_inputs;
+mod tf_buffer;
