@@ -66,7 +66,7 @@ fn every_malformed_input_is_counted_by_its_cause() {
     };
 
     // Raw images.
-    let rgb = vec![0u8; 4 * 3 * 2];
+    let rgb = [0u8; 4 * 3 * 2];
     for (enc, w, h, step, data, want) in [
         ("rgb8", 4, 2, 11, &rgb[..], "step_too_small"),
         ("rgb8", 0, 2, 12, &rgb[..], "zero_size"),
