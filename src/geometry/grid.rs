@@ -47,6 +47,58 @@ impl Axis {
     }
 }
 
+/// An axis with its derived constants precomputed, for the per-point hot loop.
+#[derive(Debug, Clone, Copy)]
+pub struct AxisIndexer {
+    lower: f64,
+    inv_step: f64,
+    cells: f64,
+}
+
+impl AxisIndexer {
+    /// Precomputes `1 / step` and the cell count.
+    pub fn new(axis: &Axis) -> Self {
+        Self {
+            lower: axis.lower,
+            inv_step: 1.0 / axis.step,
+            cells: axis.cells() as f64,
+        }
+    }
+
+    /// See [`Axis::index`]; `(v − lower)·(1/step)`, truncated toward zero.
+    #[inline]
+    pub fn index(&self, v: f64) -> Option<usize> {
+        let scaled = (v - self.lower) * self.inv_step;
+        // trunc(s) ∈ [0, cells) ⇔ s ∈ (−1, cells); NaN fails both comparisons. The cast
+        // truncates toward zero (and saturates the (−1, 0) band to 0), like the official int().
+        if scaled > -1.0 && scaled < self.cells {
+            Some(scaled as usize)
+        } else {
+            None
+        }
+    }
+}
+
+/// A grid with its derived constants precomputed, for the per-point hot loop.
+#[derive(Debug, Clone, Copy)]
+pub struct GridIndexer {
+    x: AxisIndexer,
+    y: AxisIndexer,
+    z: AxisIndexer,
+    nx: usize,
+}
+
+impl GridIndexer {
+    /// The flat BEV cell `iy·nx + ix` of a road-frame point, or `None` if dropped.
+    #[inline]
+    pub fn cell_of(&self, p: &Vector3<f64>) -> Option<u32> {
+        let ix = self.x.index(p.x)?;
+        let iy = self.y.index(p.y)?;
+        self.z.index(p.z)?;
+        Some((iy * self.nx + ix) as u32)
+    }
+}
+
 /// The voxel grid the lift pools into; z has one cell in BEVHeight, so the output is 2-D.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BevGrid {
@@ -80,10 +132,17 @@ impl BevGrid {
 
     /// The flat BEV cell `iy·nx + ix` of a road-frame point, or `None` if dropped.
     pub fn cell_of(&self, p: &Vector3<f64>) -> Option<u32> {
-        let ix = self.x.index(p.x)?;
-        let iy = self.y.index(p.y)?;
-        self.z.index(p.z)?;
-        Some((iy * self.nx() + ix) as u32)
+        self.indexer().cell_of(p)
+    }
+
+    /// The grid with its constants precomputed (for loops over many points).
+    pub fn indexer(&self) -> GridIndexer {
+        GridIndexer {
+            x: AxisIndexer::new(&self.x),
+            y: AxisIndexer::new(&self.y),
+            z: AxisIndexer::new(&self.z),
+            nx: self.nx(),
+        }
     }
 }
 

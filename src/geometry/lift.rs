@@ -57,6 +57,11 @@ impl LiftCamera {
         self.centre
     }
 
+    /// True when a non-identity BEV augmentation is set.
+    pub fn has_bda(&self) -> bool {
+        !super::tables::is_identity(&self.bda)
+    }
+
     /// Applies the BEV augmentation (skipped when it is the identity).
     pub fn apply_bda(&self, p: Vector3<f64>) -> Vector3<f64> {
         if super::tables::is_identity(&self.bda) {
@@ -90,10 +95,25 @@ impl LiftCamera {
 
 /// Intersection of the ray `centre + t·ray` (t > 0) with the plane `z = h`.
 pub fn lift_ray_height(centre: &Vector3<f64>, ray: &Vector3<f64>, h: f64) -> Option<Vector3<f64>> {
-    let t = (h - centre.z) / ray.z;
-    if !(t.is_finite() && t > 0.0) {
+    lift_ray_height_inv(centre, ray, 1.0 / ray.z, h)
+}
+
+/// [`lift_ray_height`] with `1 / ray.z` precomputed (the table builder hoists it per pixel).
+#[inline]
+pub fn lift_ray_height_inv(
+    centre: &Vector3<f64>,
+    ray: &Vector3<f64>,
+    inv_ray_z: f64,
+    h: f64,
+) -> Option<Vector3<f64>> {
+    let t = (h - centre.z) * inv_ray_z;
+    // Rejects NaN, ±∞ and t ≤ 0 (behind the camera or never meeting the plane).
+    if !(t > 0.0 && t < f64::INFINITY) {
         return None;
     }
-    let p = centre + ray * t;
-    p.iter().all(|c| c.is_finite()).then_some(p)
+    Some(Vector3::new(
+        centre.x + ray.x * t,
+        centre.y + ray.y * t,
+        centre.z + ray.z * t,
+    ))
 }

@@ -4,7 +4,7 @@ use nalgebra::Matrix3;
 
 use super::frustum::Frustum;
 use super::grid::BevGrid;
-use super::lift::{LiftCamera, lift_ray_height};
+use super::lift::{LiftCamera, lift_ray_height_inv};
 use super::lift_table::{DROPPED, LiftTable};
 
 /// Which lift a table is built for.
@@ -30,20 +30,25 @@ pub fn frustum_cells(
         .ys
         .iter()
         .flat_map(|&v| frustum.xs.iter().map(move |&u| (u, v)))
-        .map(|(u, v)| camera.ray(u, v))
+        .map(|(u, v)| {
+            let ray = camera.ray(u, v);
+            (ray, 1.0 / ray.z)
+        })
         .collect();
     let centre = camera.centre();
+    let indexer = grid.indexer();
+    let bda = camera.has_bda();
     let mut cells = vec![DROPPED; shape.len()];
     for (b, &bin) in frustum.bins.iter().enumerate() {
         let out = &mut cells[b * pixels..(b + 1) * pixels];
-        for (cell, ray) in out.iter_mut().zip(&rays) {
+        for (cell, (ray, inv_ray_z)) in out.iter_mut().zip(&rays) {
             let point = match kind {
-                LiftKind::Height => lift_ray_height(&centre, ray, bin),
+                LiftKind::Height => lift_ray_height_inv(&centre, ray, *inv_ray_z, bin),
                 LiftKind::Depth => (bin > 0.0).then(|| centre + ray * bin),
             };
             if let Some(p) = point {
-                let p = camera.apply_bda(p);
-                if let Some(c) = grid.cell_of(&p) {
+                let p = if bda { camera.apply_bda(p) } else { p };
+                if let Some(c) = indexer.cell_of(&p) {
                     *cell = c;
                 }
             }
