@@ -5,6 +5,8 @@
 //! type. Every defect is a typed [`FrameError`] naming the field and the fix, with a stable
 //! [`FrameError::cause`] used as a diagnostics counter key; no input makes them panic.
 
+#![deny(missing_docs)]
+
 pub mod compressed;
 pub mod error;
 pub mod raw;

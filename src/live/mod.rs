@@ -12,6 +12,8 @@
 //! | [`slot`] | [`LatestSlot`]: newest frame wins, drops counted by cause |
 //! | [`diagnostics`] | [`Diagnostics`]: rates, drops, malformed inputs, latency, calibration state |
 
+#![deny(missing_docs)]
+
 pub mod camera_info;
 pub mod diagnostics;
 pub mod pose_params;
