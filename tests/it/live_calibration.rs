@@ -261,10 +261,10 @@ fn pitch_changes_at_high_rate_never_block_or_tear_a_reader() {
     let reader = {
         let (store, done) = (Arc::clone(&store), Arc::clone(&done));
         std::thread::spawn(move || {
-            // Kept snapshots: the first 24 distinct ones, and always the latest (no allocation
-            // in the loop: `seen` never grows past its capacity).
-            let mut seen: Vec<Arc<Geometry>> = Vec::with_capacity(24);
-            let mut latest: Option<Arc<Geometry>> = None;
+            // Every distinct snapshot is kept until the loop ends, so this thread never frees
+            // one (a multi-MB free can block on the allocator's lock while the worker builds);
+            // the capacity is never exceeded, so the loop does not allocate either.
+            let mut kept: Vec<Arc<Geometry>> = Vec::with_capacity(100_000);
             let mut last_gen = 0;
             let mut calls = 0u64;
             let mut max_raw = Duration::ZERO;
@@ -300,16 +300,17 @@ fn pitch_changes_at_high_rate_never_block_or_tear_a_reader() {
                 }
                 if g.generation != last_gen {
                     last_gen = g.generation;
-                    if seen.len() < seen.capacity() {
-                        seen.push(Arc::clone(&g));
-                    }
-                    latest = Some(g);
+                    assert!(kept.len() < kept.capacity(), "more snapshots than expected");
+                    kept.push(g);
                 }
             }
             let end = context_switches();
             let voluntary = start.zip(end).map(|(s, e)| e.0 - s.0);
-            seen.extend(latest);
-            (seen, calls, max_raw, max_unpreempted, voluntary)
+            // The first 24 distinct snapshots and the latest are checked below.
+            let latest = kept.pop();
+            kept.truncate(24);
+            kept.extend(latest);
+            (kept, calls, max_raw, max_unpreempted, voluntary)
         })
     };
 
