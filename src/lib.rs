@@ -3,4 +3,6 @@
 //! Data flows one way: message → frame → tensors → BEV → boxes → message. Everything
 //! above the `ros` module is ROS-agnostic and shared by the node and every CLI front end.
 
+pub mod bag;
 pub mod cli;
+pub mod msgs;
