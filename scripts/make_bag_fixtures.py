@@ -60,7 +60,7 @@ def plain(x):
     """A rosbags message as JSON-able data."""
     if dataclasses.is_dataclass(x):
         return {f.name: plain(getattr(x, f.name)) for f in dataclasses.fields(x)
-                if f.name != '__msgtype__'}
+                if f.name != '__msgtype__' and not f.name.isupper()}  # constants are upper case
     if isinstance(x, np.ndarray):
         return [plain(v) for v in x.tolist()]
     if isinstance(x, (list, tuple)):

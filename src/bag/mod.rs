@@ -612,6 +612,18 @@ pub struct Messages {
     done: bool,
 }
 
+impl std::fmt::Debug for Messages {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Messages")
+            .field("storage", &self.storage)
+            .field("files", &self.files)
+            .field("next_file", &self.next_file)
+            .field("filter", &self.filter)
+            .field("warnings", &self.warnings)
+            .finish_non_exhaustive()
+    }
+}
+
 impl Messages {
     /// Warnings met so far (e.g. a truncated MCAP file), in order.
     pub fn warnings(&self) -> &[String] {
