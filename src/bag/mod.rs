@@ -7,8 +7,13 @@
 //! memory: MCAP is read chunk by chunk, sqlite3 in small keyset-paginated batches. A
 //! [`ReadFilter`] selects topics, types and a `[start, end)` time window (pushed into SQL for
 //! sqlite3). A truncated MCAP (a recorder that crashed, a copy cut short) yields every message
-//! of its complete records and then ends with a warning (in [`Messages::warnings`] and `tracing`)
-//! instead of an error. Everything else that is wrong is a [`BagError`] naming the file and what.
+//! of its complete chunks (and unchunked records) and then ends with a warning (in
+//! [`Messages::warnings`] and `tracing`) instead of an error; the messages of the one chunk that
+//! was cut are lost, so the loss is bounded by the writer's chunk size (1 MiB by default).
+//! Everything else that is wrong is a [`BagError`] naming the file and what.
+//!
+//! Order: MCAP files are read in file order (= arrival order for rosbag2 and our writer), not
+//! re-sorted by log time through the index as rosbag2's reader does; sqlite3 in timestamp order.
 //!
 //! # Writing
 //! [`BagWriter::create`] writes rosbag2 Jazzy bags: a directory with `metadata.yaml` (version 9)
@@ -317,8 +322,8 @@ impl ReadFilter {
     }
 
     fn accepts_topic(&self, t: &TopicInfo) -> bool {
-        (self.topics.is_empty() || self.topics.iter().any(|n| *n == t.name))
-            && (self.types.is_empty() || self.types.iter().any(|n| *n == t.type_name))
+        (self.topics.is_empty() || self.topics.contains(&t.name))
+            && (self.types.is_empty() || self.types.contains(&t.type_name))
     }
 
     fn accepts_time(&self, t: u64) -> bool {
@@ -590,8 +595,8 @@ fn sniff_storage(path: &Path) -> Result<StorageFormat> {
 
 /// One storage file being streamed.
 enum FileStream {
-    Mcap(mcap::McapMessages),
-    Sqlite(sqlite3::SqliteMessages),
+    Mcap(Box<mcap::McapMessages>),
+    Sqlite(Box<sqlite3::SqliteMessages>),
 }
 
 /// What a storage stream yields: a message, or the end of a truncated file.
@@ -634,12 +639,10 @@ impl Messages {
         let path = self.files.get(self.next_file)?.clone();
         self.next_file += 1;
         let stream = match self.storage {
-            StorageFormat::Mcap => {
-                mcap::McapMessages::open(&path, self.known.clone()).map(FileStream::Mcap)
-            }
-            StorageFormat::Sqlite3 => {
-                sqlite3::SqliteMessages::open(&path, &self.filter).map(FileStream::Sqlite)
-            }
+            StorageFormat::Mcap => mcap::McapMessages::open(&path, self.known.clone())
+                .map(|m| FileStream::Mcap(Box::new(m))),
+            StorageFormat::Sqlite3 => sqlite3::SqliteMessages::open(&path, &self.filter)
+                .map(|m| FileStream::Sqlite(Box::new(m))),
         };
         Some(stream.map(|s| self.current = Some(s)))
     }
@@ -761,7 +764,7 @@ impl WriterOptions {
 }
 
 enum StorageWriter {
-    Mcap(mcap::McapStorageWriter),
+    Mcap(Box<mcap::McapStorageWriter>),
     Sqlite(sqlite3::SqliteStorageWriter),
 }
 
@@ -816,9 +819,9 @@ impl BagWriter {
         let file_name = format!("{dir_name}_0.{}", options.storage.extension());
         let file_path = partial_path.join(&file_name);
         let storage = match options.storage {
-            StorageFormat::Mcap => {
-                StorageWriter::Mcap(mcap::McapStorageWriter::create(&file_path, &options)?)
-            }
+            StorageFormat::Mcap => StorageWriter::Mcap(Box::new(mcap::McapStorageWriter::create(
+                &file_path, &options,
+            )?)),
             StorageFormat::Sqlite3 => {
                 StorageWriter::Sqlite(sqlite3::SqliteStorageWriter::create(&file_path, &options)?)
             }

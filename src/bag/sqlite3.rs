@@ -260,11 +260,12 @@ impl Iterator for SqliteMessages {
     type Item = Result<StreamItem>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        if self.buffer.is_empty() && !self.exhausted {
-            if let Err(e) = self.fetch() {
-                self.exhausted = true;
-                return Some(Err(e));
-            }
+        if self.buffer.is_empty()
+            && !self.exhausted
+            && let Err(e) = self.fetch()
+        {
+            self.exhausted = true;
+            return Some(Err(e));
         }
         self.buffer.pop_front().map(|m| Ok(StreamItem::Message(m)))
     }

@@ -434,3 +434,78 @@ fn writer_rejects_duplicates_and_existing_paths() {
     );
     w.finish().expect("finish");
 }
+
+#[test]
+fn truncated_inside_a_large_chunk_keeps_earlier_chunks() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for compression in [
+        McapCompression::Zstd,
+        McapCompression::Lz4,
+        McapCompression::None,
+    ] {
+        let bag = dir.path().join(format!("{compression:?}"));
+        let options = WriterOptions {
+            compression,
+            chunk_size_bytes: 8 * 1024, // ~5 image+tf pairs of 16×8 px per chunk
+            ..WriterOptions::default()
+        };
+        write_bag(&bag, options, 40, 16, 8);
+        let file = storage_file(&bag);
+        let bytes = std::fs::read(&file).expect("read");
+        let summary = mcap::Summary::read(&bytes)
+            .expect("summary")
+            .expect("has summary");
+        let chunks: Vec<_> = summary
+            .chunk_indexes
+            .iter()
+            .filter(|c| !c.message_index_offsets.is_empty())
+            .collect();
+        assert!(
+            chunks.len() >= 4,
+            "{compression:?}: {} chunks",
+            chunks.len()
+        );
+        // Cut half-way through the second chunk of messages.
+        let cut_at = chunks[1];
+        let cut = (cut_at.chunk_start_offset + cut_at.chunk_length / 2) as usize;
+        let cut_file = dir.path().join(format!("{compression:?}.mcap"));
+        std::fs::write(&cut_file, &bytes[..cut]).expect("write");
+        let reader = BagReader::open(&cut_file).expect("open");
+        let mut messages = reader.messages(&ReadFilter::default()).expect("messages");
+        let got = messages
+            .by_ref()
+            .collect::<Result<Vec<_>, _>>()
+            .expect("no error");
+        let in_complete_chunks = count_in_chunk(&bytes, chunks[0]);
+        let in_cut_chunk = count_in_chunk(&bytes, cut_at);
+        assert!(
+            in_complete_chunks >= 10 && in_cut_chunk >= 10,
+            "{compression:?}"
+        );
+        // Recovery is per chunk: all of every complete chunk; the cut chunk's prefix may be lost.
+        assert!(
+            got.len() >= in_complete_chunks && got.len() < in_complete_chunks + in_cut_chunk,
+            "{compression:?}: read {}, {in_complete_chunks} in complete chunks",
+            got.len()
+        );
+        for (k, m) in got.iter().enumerate() {
+            if k % 2 == 0 {
+                let img = m.decode::<sensor_msgs::Image>().expect("image");
+                assert_eq!(img, image((k / 2) as u32, 16, 8));
+            }
+        }
+        assert_eq!(messages.warnings().len(), 1);
+    }
+}
+
+/// Messages in one chunk, from its message index records.
+fn count_in_chunk(bytes: &[u8], chunk: &mcap::records::ChunkIndex) -> usize {
+    let start = chunk.chunk_start_offset + chunk.chunk_length;
+    let end = start + chunk.message_index_length;
+    mcap::read::LinearReader::sans_magic(&bytes[start as usize..end as usize])
+        .map(|r| match r.expect("message index") {
+            mcap::records::Record::MessageIndex(i) => i.records.len(),
+            _ => 0,
+        })
+        .sum()
+}

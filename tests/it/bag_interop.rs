@@ -254,6 +254,9 @@ fn cdr_round_trip_reproduces_rosbags_bytes() {
     }
 }
 
+/// Which expected messages a filter case keeps.
+type Keep = Box<dyn Fn(&Expected) -> bool>;
+
 #[test]
 fn filters_select_topics_types_and_times() {
     let Some((dir, expected)) = fixtures() else {
@@ -263,7 +266,7 @@ fn filters_select_topics_types_and_times() {
     let end = expected[expected.len() - 3].timestamp;
     for rel in ["rosbags_mcap", "rosbags_sqlite3", "zstd_no_summary.mcap"] {
         let reader = BagReader::open(dir.path().join("fx").join(rel)).expect("open");
-        let cases: Vec<(ReadFilter, Box<dyn Fn(&Expected) -> bool>)> = vec![
+        let cases: Vec<(ReadFilter, Keep)> = vec![
             (
                 ReadFilter::default()
                     .topic("/camera/image")
