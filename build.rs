@@ -2,16 +2,18 @@
 //!
 //! # Why a hand-written generator
 //!
-//! The crates.io options were checked (Dec 2026): `ros2-interfaces-*` (jazzy/humble) ship
-//! pre-generated types for *all* of ROS with their own serde shapes and pull hundreds of packages;
-//! they cannot generate from our own `msg/` folder, so `msg/` would stop being the single source
-//! of truth. `rosidl_runtime_rs`/`rosidl_generator_rs` (ros2-rust) need a sourced ROS 2 install
-//! and colcon, and generate FFI types for rclrs rather than plain serde structs. `r2r_msg_gen`
-//! needs libclang and a ROS workspace. ros2-client's own `msggen` binary is not a library, emits
-//! no schema text or type hash and has no fixed-array / `uint8[]` fast path. The format needed
-//! here (primitive types, fixed/bounded/unbounded arrays, strings, nested types, constants and
-//! default values) is small, so a ~500-line generator with no dependencies beyond `sha2` is the
-//! lowest-risk option.
+//! Checked on the docs index (Dec 2026; `cargo search` cannot reach the registry from here):
+//! - `ros2-interfaces-jazzy` 0.0.4 (Dec 2024): pre-generated structs for all of ROS Index,
+//!   implementing the `Message` trait of **ros2-client ^0.7.6** — a different major line from our
+//!   0.12.1, so its impls do not satisfy our ros2-client; it cannot generate from our own `msg/`
+//!   (which must stay the single source of truth) and carries no schema text or type hash.
+//! - `roslibrust_codegen`: a real build-time generator (with RIHS01 hashes), but its output
+//!   implements roslibrust's traits and types, not plain serde structs for ros2-client.
+//! - `ros2msg`: a `.msg` parser only, no code generation.
+//! - ros2-rust's `rosidl_generator_rs` and r2r's generator need a sourced ROS 2 installation.
+//!
+//! The subset needed here (primitives, fixed/bounded/unbounded arrays, strings, nested types,
+//! constants, default values) is small, so this generator depends only on `sha2`.
 //!
 //! # What it emits
 //!
