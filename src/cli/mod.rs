@@ -4,9 +4,17 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod bench;
+pub mod calib;
+pub mod eval;
+
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
-#[command(name = "bevheight", version, about = "Roadside BEVHeight / BEVHeight++ 3D detection")]
+#[command(
+    name = "bevheight",
+    version,
+    about = "Roadside BEVHeight / BEVHeight++ 3D detection"
+)]
 pub struct Cli {
     /// The job to run.
     #[command(subcommand)]
@@ -23,7 +31,7 @@ pub enum Command {
     /// Replay a rosbag2 through the detector.
     Replay(PendingArgs),
     /// Evaluate detections (KITTI / DAIR-V2X-I AP).
-    Eval(PendingArgs),
+    Eval(eval::EvalArgs),
     /// Convert a dataset to a rosbag2.
     Convert(PendingArgs),
     /// Generate synthetic roadside scenes.
@@ -33,7 +41,11 @@ pub enum Command {
     /// Import an official PyTorch checkpoint.
     Import(PendingArgs),
     /// Benchmarks that print a table.
-    Bench(PendingArgs),
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+    /// Inspect and validate calibration files.
+    #[command(subcommand)]
+    Calib(calib::CalibCommand),
     /// Run the embedded default model on a shipped scene.
     Demo(PendingArgs),
 }
@@ -62,12 +74,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Node(_) => "node",
         Command::Detect(_) => "detect",
         Command::Replay(_) => "replay",
-        Command::Eval(_) => "eval",
+        Command::Eval(args) => return eval::run(args),
         Command::Convert(_) => "convert",
         Command::Synth(_) => "synth",
         Command::Train(_) => "train",
         Command::Import(_) => "import",
-        Command::Bench(_) => "bench",
+        Command::Bench(cmd) => return bench::run(cmd),
+        Command::Calib(cmd) => return calib::run(cmd),
         Command::Demo(_) => "demo",
     };
     Ok(not_built(name))

@@ -1,6 +1,16 @@
-//! The one integration-test binary (ripgrep style): one module per feature.
+//! The one integration-test binary: one module per feature (linking the crate once).
 
 mod bag_errors;
 mod bag_interop;
 mod bag_roundtrip;
+mod calib_files;
+mod cli_calib;
+mod eval_cli;
+mod eval_golden;
+mod frame_decode;
+mod geometry_golden;
+mod geometry_random;
+mod live_calibration;
+mod malformed_inputs;
 mod py;
+mod tf_buffer;
