@@ -30,6 +30,8 @@
 //! the `.mcap` file reads every message of every chunk that reached the disk; sqlite3 commits in
 //! batches (WAL), so the `.db3` holds every committed batch.
 
+#![deny(missing_docs)]
+
 mod mcap;
 pub mod metadata;
 mod sqlite3;

@@ -17,6 +17,8 @@
 //! What this module does not own: conversions to domain types (they live beside their users) and
 //! QoS/topics (`ros`).
 
+#![deny(missing_docs)]
+
 pub mod cdr;
 
 /// Static description of one generated message type.
