@@ -3,9 +3,11 @@
 //! Data flows one way: message → frame → tensors → BEV → boxes → message. Everything
 //! above the `ros` module is ROS-agnostic and shared by the node and every CLI front end.
 
+pub mod bag;
 pub mod calib;
 pub mod cli;
 pub mod eval;
 pub mod frame;
 pub mod geometry;
 pub mod live;
+pub mod msgs;

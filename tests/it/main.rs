@@ -1,5 +1,8 @@
 //! The one integration-test binary: one module per feature (linking the crate once).
 
+mod bag_errors;
+mod bag_interop;
+mod bag_roundtrip;
 mod calib_files;
 mod cli_calib;
 mod eval_cli;
@@ -9,4 +12,5 @@ mod geometry_golden;
 mod geometry_random;
 mod live_calibration;
 mod malformed_inputs;
+mod py;
 mod tf_buffer;
