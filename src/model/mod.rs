@@ -1,0 +1,168 @@
+//! The BEVHeight network in burn: image backbone → SECONDFPN → HeightNet → voxel pooling →
+//! BEV trunk/neck → CenterHead → CenterPoint decoding.
+//!
+//! Yang et al., "BEVHeight", CVPR 2023 (arXiv:2303.08498), official code
+//! ADLab-AutoDrive/BEVHeight @ dfc9cba. Module paths mirror the official state dict
+//! (`backbone.img_backbone…`, `backbone.height_net…`, `head.trunk…`, `head.task_heads…`) so
+//! [`weights`] needs only a few Sequential-index remaps. This module knows nothing about
+//! files beyond weight import, ROS or the CLI; geometry (the lift table and the 27-value MLP
+//! input) comes from [`crate::geometry`].
+//!
+//! ```text
+//! let model = BevHeight::new(&cfg, &device);                      // random init
+//! weights::load_safetensors(&mut model, &cfg, path)?;             // or load_lightning_ckpt
+//! let pool = PoolIndex::new(&lift_table, &device);                // once per calibration
+//! let out = model.forward(img, mlp_input, &pool);                 // all intermediates
+//! let boxes = model.decode(&out, 0, &cfg.decode);                 // image 0 of the batch
+//! ```
+
+pub mod bev_head;
+pub mod config;
+pub mod decode;
+pub mod height_net;
+pub mod layers;
+pub mod pooling;
+pub mod resnet;
+pub mod second_fpn;
+pub mod weights;
+
+use burn::module::Module;
+use burn::tensor::activation::softmax;
+use burn::tensor::{Device, Tensor};
+
+pub use bev_head::{BevHead, TaskOutput};
+pub use config::ModelConfig;
+pub use decode::{Detection, TaskMaps};
+pub use height_net::{HeightNet, HeightNetOutput};
+pub use pooling::{PoolIndex, voxel_pool};
+pub use resnet::ResNet;
+pub use second_fpn::SecondFpn;
+
+/// The image-to-BEV part (official `backbone`: `LSSFPN`).
+#[derive(Module, Debug)]
+pub struct LssBackbone {
+    /// Image ResNet.
+    pub img_backbone: ResNet,
+    /// Image SECONDFPN.
+    pub img_neck: SecondFpn,
+    /// Height network.
+    pub height_net: HeightNet,
+}
+
+/// The whole BEVHeight network.
+#[derive(Module, Debug)]
+pub struct BevHeight {
+    /// Image → BEV.
+    pub backbone: LssBackbone,
+    /// BEV → head maps.
+    pub head: BevHead,
+}
+
+/// Every tensor of one forward pass.
+#[derive(Debug, Clone)]
+pub struct ForwardOutput {
+    /// Image-neck features `[batch, in_channels, fH, fW]`.
+    pub img_feats: Tensor<4>,
+    /// HeightNet intermediates and outputs.
+    pub height_net: HeightNetOutput,
+    /// Softmax over bins `[batch, D, fH, fW]`.
+    pub height_prob: Tensor<4>,
+    /// Pooled BEV features `[batch, C, ny, nx]`.
+    pub bev_feat: Tensor<4>,
+    /// Raw head maps per task.
+    pub tasks: Vec<TaskOutput>,
+}
+
+impl BevHeight {
+    /// Builds the network with random weights (load official ones with [`weights`]).
+    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+        Self {
+            backbone: LssBackbone {
+                img_backbone: ResNet::new(&cfg.img_backbone, device),
+                img_neck: SecondFpn::new(&cfg.img_neck, device),
+                height_net: HeightNet::new(&cfg.height_net, cfg.bins.count, device),
+            },
+            head: BevHead::new(cfg, device),
+        }
+    }
+
+    /// Image-neck features.
+    ///
+    /// # Shapes
+    /// - `img`: `[batch, 3, H, W]` normalised network input
+    /// - output: `[batch, Σ neck out_channels, H / 16, W / 16]`
+    pub fn image_features(&self, img: Tensor<4>) -> Tensor<4> {
+        let feats = self.backbone.img_backbone.forward(img);
+        self.backbone.img_neck.forward(&feats)
+    }
+
+    /// Full forward pass up to the raw head maps, keeping every intermediate.
+    ///
+    /// One lift table (one calibration) serves the whole batch.
+    ///
+    /// # Shapes
+    /// - `img`: `[batch, 3, H, W]`
+    /// - `mlp_input`: `[batch, 27]` raw camera-aware MLP input
+    /// - output: see [`ForwardOutput`]
+    pub fn forward(&self, img: Tensor<4>, mlp_input: Tensor<2>, pool: &PoolIndex) -> ForwardOutput {
+        let img_feats = self.image_features(img);
+        let height_net = self
+            .backbone
+            .height_net
+            .forward(img_feats.clone(), mlp_input);
+        let height_prob = softmax(height_net.height_logits.clone(), 1);
+        let bev_feat = voxel_pool(height_prob.clone(), height_net.context.clone(), pool);
+        let tasks = self.head.forward(bev_feat.clone());
+        ForwardOutput {
+            img_feats,
+            height_net,
+            height_prob,
+            bev_feat,
+            tasks,
+        }
+    }
+
+    /// Pulls the head maps of image `b` to host memory and decodes the final boxes.
+    ///
+    /// # Panics
+    /// If `b` is outside the batch.
+    pub fn decode(
+        &self,
+        out: &ForwardOutput,
+        b: usize,
+        cfg: &config::DecodeConfig,
+    ) -> Vec<Detection> {
+        decode::decode(&task_maps(&out.tasks, b), cfg)
+    }
+}
+
+/// Host copies of every task's maps for image `b`.
+///
+/// # Panics
+/// If `b` is outside the batch.
+pub fn task_maps(tasks: &[TaskOutput], b: usize) -> Vec<TaskMaps> {
+    let host = |t: &Tensor<4>| -> Vec<f32> {
+        t.clone()
+            .narrow(0, b, 1)
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("invariant: f32 head maps")
+    };
+    tasks
+        .iter()
+        .map(|t| {
+            let [_, num_classes, height, width] = t.heatmap.dims();
+            TaskMaps {
+                height,
+                width,
+                num_classes,
+                heatmap: host(&t.heatmap),
+                reg: host(&t.reg),
+                z: host(&t.height),
+                dim: host(&t.dim),
+                rot: host(&t.rot),
+                vel: host(&t.vel),
+            }
+        })
+        .collect()
+}

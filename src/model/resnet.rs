@@ -1,0 +1,199 @@
+//! mmdet `ResNet` ("pytorch" style: the stride sits on the 3×3 conv), BasicBlock and Bottleneck.
+//!
+//! He et al., "Deep Residual Learning for Image Recognition", CVPR 2016 (arXiv:1512.03385);
+//! structure of `mmdet/models/backbones/resnet.py`. Keys mirror the state dict
+//! (`conv1`, `bn1`, `layer{1..4}.{i}.conv{1,2,3}`, `.bn{1,2,3}`); the only remap is
+//! `downsample.{0,1}` → `downsample.{conv,bn}` (see [`crate::model::weights`]).
+
+use burn::module::Module;
+use burn::nn::conv::Conv2d;
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{BatchNorm, PaddingConfig2d};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+
+use super::config::{BlockKind, ResNetConfig};
+use super::layers::{BN_EPS, ConvBn, ConvSpec, batch_norm};
+
+/// One residual block: BasicBlock (`conv3 = None`) or Bottleneck.
+///
+/// `y = relu(F(x) + shortcut(x))` where `F` is conv-BN-ReLU-conv-BN (Basic) or
+/// conv1×1-BN-ReLU-conv3×3-BN-ReLU-conv1×1-BN (Bottleneck), and `shortcut` is the identity or a
+/// strided 1×1 conv + BN.
+#[derive(Module, Debug)]
+pub struct ResBlock {
+    /// First conv (3×3 strided for Basic, 1×1 for Bottleneck).
+    pub conv1: Conv2d,
+    /// BN after `conv1`.
+    pub bn1: BatchNorm,
+    /// Second conv (3×3; strided for Bottleneck).
+    pub conv2: Conv2d,
+    /// BN after `conv2`.
+    pub bn2: BatchNorm,
+    /// Third conv (1×1 expansion), Bottleneck only.
+    pub conv3: Option<Conv2d>,
+    /// BN after `conv3`, Bottleneck only.
+    pub bn3: Option<BatchNorm>,
+    /// Projection shortcut when the shape changes.
+    pub downsample: Option<ConvBn>,
+}
+
+impl ResBlock {
+    /// Builds a block taking `in_ch` to `planes · expansion` channels.
+    pub fn new(
+        kind: BlockKind,
+        in_ch: usize,
+        planes: usize,
+        stride: usize,
+        dilation: usize,
+        device: &Device,
+    ) -> Self {
+        let (out_ch, conv1, conv2, conv3) = match kind {
+            BlockKind::Basic => (
+                planes,
+                ConvSpec::same(in_ch, planes, 3, false)
+                    .stride(stride)
+                    .dilated(dilation),
+                ConvSpec::same(planes, planes, 3, false),
+                None,
+            ),
+            BlockKind::Bottleneck => (
+                planes * 4,
+                ConvSpec::same(in_ch, planes, 1, false),
+                ConvSpec::same(planes, planes, 3, false)
+                    .stride(stride)
+                    .dilated(dilation),
+                Some(ConvSpec::same(planes, planes * 4, 1, false)),
+            ),
+        };
+        let downsample = (stride != 1 || in_ch != out_ch).then(|| {
+            ConvBn::new(
+                ConvSpec::same(in_ch, out_ch, 1, false).stride(stride),
+                device,
+            )
+        });
+        Self {
+            conv1: conv1.init(device),
+            bn1: batch_norm(conv1.out_ch, BN_EPS, device),
+            conv2: conv2.init(device),
+            bn2: batch_norm(conv2.out_ch, BN_EPS, device),
+            conv3: conv3.map(|c| c.init(device)),
+            bn3: conv3.map(|c| batch_norm(c.out_ch, BN_EPS, device)),
+            downsample,
+        }
+    }
+
+    /// # Shapes
+    /// - `x`: `[batch, in_ch, h, w]`
+    /// - output: `[batch, out_ch, h / stride, w / stride]`
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let identity = match &self.downsample {
+            Some(ds) => ds.forward(x.clone()),
+            None => x.clone(),
+        };
+        let out = relu(self.bn1.forward(self.conv1.forward(x)));
+        let mut out = self.bn2.forward(self.conv2.forward(out));
+        if let (Some(conv3), Some(bn3)) = (&self.conv3, &self.bn3) {
+            out = bn3.forward(conv3.forward(relu(out)));
+        }
+        relu(out + identity)
+    }
+}
+
+/// mmdet ResNet: stem (7×7/2 conv, BN, ReLU, optional 3×3/2 max-pool) and up to 4 stages.
+#[derive(Module, Debug)]
+pub struct ResNet {
+    /// Stem conv 7×7, stride 2, padding 3, no bias.
+    pub conv1: Conv2d,
+    /// Stem BN.
+    pub bn1: BatchNorm,
+    /// Stem max-pool (3×3, stride 2, padding 1), absent in the BEV trunk.
+    pub maxpool: Option<MaxPool2d>,
+    /// Stage 0 blocks.
+    pub layer1: Vec<ResBlock>,
+    /// Stage 1 blocks (empty when `num_stages < 2`).
+    pub layer2: Vec<ResBlock>,
+    /// Stage 2 blocks (empty when `num_stages < 3`).
+    pub layer3: Vec<ResBlock>,
+    /// Stage 3 blocks (empty when `num_stages < 4`).
+    pub layer4: Vec<ResBlock>,
+    /// Stages whose outputs [`forward`](Self::forward) returns.
+    #[module(skip)]
+    pub out_indices: Vec<usize>,
+}
+
+impl ResNet {
+    /// Builds the network for a validated config.
+    ///
+    /// # Panics
+    /// If the depth is unsupported (see [`ResNetConfig::arch`]).
+    pub fn new(cfg: &ResNetConfig, device: &Device) -> Self {
+        let (kind, blocks) = cfg.arch().expect("invariant: ResNet depth validated");
+        let stem = cfg.stem_width();
+        let conv1 = ConvSpec::same(cfg.in_channels, stem, 7, false)
+            .stride(2)
+            .init(device);
+        let bn1 = batch_norm(stem, BN_EPS, device);
+        let maxpool = cfg.maxpool.then(|| {
+            MaxPool2dConfig::new([3, 3])
+                .with_strides([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .init()
+        });
+        let mut in_ch = stem;
+        let mut stages: Vec<Vec<ResBlock>> = Vec::new();
+        let channels = cfg.stage_channels();
+        for (i, &out_ch) in channels.iter().enumerate() {
+            let planes = cfg.base_channels << i;
+            let stage = (0..blocks[i])
+                .map(|b| {
+                    let stride = if b == 0 { cfg.strides[i] } else { 1 };
+                    let inp = if b == 0 { in_ch } else { out_ch };
+                    ResBlock::new(kind, inp, planes, stride, cfg.dilations[i], device)
+                })
+                .collect();
+            stages.push(stage);
+            in_ch = out_ch;
+        }
+        stages.resize_with(4, Vec::new);
+        let mut it = stages.into_iter();
+        let mut next = || it.next().unwrap_or_default();
+        Self {
+            conv1,
+            bn1,
+            maxpool,
+            layer1: next(),
+            layer2: next(),
+            layer3: next(),
+            layer4: next(),
+            out_indices: cfg.out_indices.clone(),
+        }
+    }
+
+    /// Runs the stem and the stages and returns the outputs of `out_indices`, in order.
+    ///
+    /// # Shapes
+    /// - `x`: `[batch, in_channels, h, w]`
+    /// - output `k`: `[batch, stage_channels[i], h / s_i, w / s_i]` for `i = out_indices[k]`,
+    ///   with `s_i` = 2 (stem) · 2 (maxpool, if any) · Π strides[..=i]
+    pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
+        let mut x = relu(self.bn1.forward(self.conv1.forward(x)));
+        if let Some(pool) = &self.maxpool {
+            x = pool.forward(x);
+        }
+        let mut outs = Vec::with_capacity(self.out_indices.len());
+        for (i, stage) in [&self.layer1, &self.layer2, &self.layer3, &self.layer4]
+            .into_iter()
+            .enumerate()
+        {
+            if stage.is_empty() {
+                break;
+            }
+            x = stage.iter().fold(x, |x, block| block.forward(x));
+            if self.out_indices.contains(&i) {
+                outs.push(x.clone());
+            }
+        }
+        outs
+    }
+}
