@@ -446,12 +446,16 @@ impl ModelConfig {
         if self.decode.min_radius.len() != self.head.tasks.len() {
             return bad("decode.min_radius length ≠ number of tasks".into());
         }
-        if self.height_net.mid_channels % self.height_net.dcn_groups != 0 {
+        let hn = &self.height_net;
+        if !hn.mid_channels.is_multiple_of(hn.dcn_groups) {
             return bad("height_net.mid_channels not divisible by dcn_groups".into());
         }
-        if self.input.height % self.input.downsample_factor != 0
-            || self.input.width % self.input.downsample_factor != 0
-        {
+        let (h, w, f) = (
+            self.input.height,
+            self.input.width,
+            self.input.downsample_factor,
+        );
+        if !h.is_multiple_of(f) || !w.is_multiple_of(f) {
             return bad("input size not divisible by downsample_factor".into());
         }
         Ok(())
