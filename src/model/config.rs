@@ -377,7 +377,49 @@ pub struct DecodeConfig {
     pub post_max_size: usize,
 }
 
+/// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
+pub const PRESETS: [(&str, &str); 3] = [
+    (
+        "bevheight_golden_small",
+        include_str!("../../config/models/bevheight_golden_small.yaml"),
+    ),
+    (
+        "bevheight_r50_dair_102_128x128",
+        include_str!("../../config/models/bevheight_r50_dair_102_128x128.yaml"),
+    ),
+    (
+        "bevheight_r101_dair_102_256x256",
+        include_str!("../../config/models/bevheight_r101_dair_102_256x256.yaml"),
+    ),
+];
+
 impl ModelConfig {
+    /// A shipped preset by name (see [`PRESETS`]), or `None` for an unknown name.
+    ///
+    /// # Panics
+    /// If a shipped preset fails to parse (checked by the unit tests).
+    pub fn preset(name: &str) -> Option<Self> {
+        PRESETS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, text)| Self::from_yaml(text).expect("invariant: shipped preset is valid"))
+    }
+
+    /// The official DAIR-V2X-I R50 config (`bev_height_lss_r50_864_1536_128x128_102`).
+    pub fn r50_dair_v2x_102() -> Self {
+        Self::preset("bevheight_r50_dair_102_128x128").expect("invariant: preset exists")
+    }
+
+    /// The official DAIR-V2X-I R101 config (`bev_height_lss_r101_864_1536_256x256_102`).
+    pub fn r101_dair_v2x_102() -> Self {
+        Self::preset("bevheight_r101_dair_102_256x256").expect("invariant: preset exists")
+    }
+
+    /// The small configuration of the official golden data.
+    pub fn golden_small() -> Self {
+        Self::preset("bevheight_golden_small").expect("invariant: preset exists")
+    }
+
     /// Parses a YAML preset and validates it.
     ///
     /// # Errors
@@ -727,6 +769,20 @@ mod tests {
         assert_eq!(cfg.feature_size(), (54, 96));
         assert_eq!(cfg.bev_backbone.stage_channels(), vec![160, 320, 640]);
         assert_eq!(cfg.head.num_classes(), vec![1, 2, 2, 1, 2, 2]);
+    }
+
+    #[test]
+    fn every_shipped_preset_parses_and_round_trips() {
+        for (name, text) in PRESETS {
+            let cfg = ModelConfig::from_yaml(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let again = ModelConfig::from_yaml(&cfg.to_yaml().expect("yaml")).expect("reparse");
+            assert_eq!(cfg, again, "{name}");
+        }
+        let r101 = ModelConfig::r101_dair_v2x_102();
+        assert_eq!((r101.grid.nx(), r101.grid.ny()), (256, 256));
+        assert_eq!(r101.img_backbone.arch().map(|a| a.1[2]), Some(23));
+        assert_eq!(ModelConfig::r50_dair_v2x_102().grid.nx(), 128);
+        assert!(ModelConfig::preset("nope").is_none());
     }
 
     #[test]

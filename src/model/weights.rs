@@ -452,22 +452,23 @@ mod tests {
         assert!(!is_ignored("head.trunk.bn1.running_mean"));
     }
 
-    /// The R50 DAIR preset's module tree against the spec's derived official key listing
-    /// (shared/spec/checkpoint_keys): same key set and shapes, which covers the Bottleneck
-    /// ResNet-50 path the small golden does not exercise.
-    #[test]
-    fn r50_module_tree_matches_official_key_listing() {
-        let listing = std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../shared/spec/checkpoint_keys/keys_bevheight_r50_dair_102_128x128.txt"
+    /// A preset's module tree against the spec's derived official key listing
+    /// (shared/spec/checkpoint_keys): same key set and shapes. This covers the Bottleneck
+    /// ResNet-50/101 paths the small golden does not exercise (structure only, not numerics).
+    fn assert_tree_matches_listing(preset: &str, listing: &str) {
+        let listing = std::fs::read_to_string(format!(
+            "{}/../shared/spec/checkpoint_keys/{listing}",
+            env!("CARGO_MANIFEST_DIR")
         ))
         .expect("spec key listing");
-        let cfg = ModelConfig::from_yaml(include_str!(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/config/models/bevheight_r50_dair_102_128x128.yaml"
-        )))
-        .expect("preset");
+        let text = std::fs::read_to_string(format!(
+            "{}/config/models/{preset}",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .expect("preset file");
+        let cfg = ModelConfig::from_yaml(&text).expect("preset");
         let model = BevHeight::new(&cfg, &burn::tensor::Device::flex());
+        // The adapter names BN affine params weight/bias and transposes Linear back to [out, in].
         let ours: BTreeMap<String, Vec<usize>> = model
             .collect(
                 None,
@@ -489,7 +490,6 @@ mod tests {
                 .into_keys()
                 .next()
                 .expect("one");
-            // burn names BN affine gamma/beta; the adapter maps them back to weight/bias.
             official.insert(path, shape);
         }
         let only_ours: Vec<_> = ours.keys().filter(|k| !official.contains_key(*k)).collect();
@@ -501,5 +501,21 @@ mod tests {
         for (k, shape) in &official {
             assert_eq!(&ours[k], shape, "{k}");
         }
+    }
+
+    #[test]
+    fn r50_module_tree_matches_official_key_listing() {
+        assert_tree_matches_listing(
+            "bevheight_r50_dair_102_128x128.yaml",
+            "keys_bevheight_r50_dair_102_128x128.txt",
+        );
+    }
+
+    #[test]
+    fn r101_module_tree_matches_official_key_listing() {
+        assert_tree_matches_listing(
+            "bevheight_r101_dair_102_256x256.yaml",
+            "keys_bevheight_r101_dair_102_256x256.txt",
+        );
     }
 }
