@@ -217,6 +217,22 @@ pub fn is_ignored(key: &str) -> bool {
     key.ends_with(IGNORED_SUFFIX) || IGNORED_BUFFERS.contains(&key)
 }
 
+/// Loads official weights, choosing the reader by extension: `.safetensors` →
+/// [`load_safetensors`], anything else (`.ckpt`, `.pt`, `.pth`) → [`load_lightning_ckpt`].
+///
+/// # Errors
+/// As the chosen loader.
+pub fn load(
+    model: &mut BevHeight,
+    cfg: &ModelConfig,
+    path: &Path,
+) -> Result<LoadReport, WeightsError> {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("safetensors") => load_safetensors(model, cfg, path),
+        _ => load_lightning_ckpt(model, cfg, path),
+    }
+}
+
 /// Loads an official state dict saved as safetensors (keys without the `model.` prefix).
 ///
 /// # Errors
@@ -259,9 +275,11 @@ pub fn load_safetensors(
     check(model, path, result, &names, &file_shapes, frustum)
 }
 
-/// Loads a Lightning checkpoint (`torch.save({'state_dict': {'model.' + key: tensor}})`).
+/// Loads a Lightning checkpoint (`torch.save({'state_dict': {'model.' + key: tensor}})`), or a
+/// bare PyTorch state dict (with or without the `model.` prefix).
 ///
-/// burn-store's [`PytorchStore`] reads the zip/pickle directly (top-level key `state_dict`).
+/// burn-store's [`PytorchStore`] reads the zip/pickle directly (top-level key `state_dict`
+/// when present); no Python step is needed.
 ///
 /// # Errors
 /// As [`load_safetensors`].
@@ -274,13 +292,28 @@ pub fn load_lightning_ckpt(
         path: path.display().to_string(),
         message,
     };
-    let keys = burn::store::pytorch_reader::PytorchReader::with_top_level_key(path, "state_dict")
-        .map_err(|e| store_err(e.to_string()))?
-        .keys();
+    use burn::store::pytorch_reader::PytorchReader;
+    // Lightning nests the weights under `state_dict`; a bare `torch.save(state_dict)` does not.
+    let (keys, nested) = match PytorchReader::with_top_level_key(path, "state_dict") {
+        Ok(reader) => (reader.keys(), true),
+        Err(nested_err) => match PytorchReader::new(path) {
+            Ok(reader) => (reader.keys(), false),
+            Err(e) => {
+                return Err(store_err(format!(
+                    "{nested_err}; without top-level key: {e}"
+                )));
+            }
+        },
+    };
     let remap = remapper(cfg, true);
     let names = remapped_names(&remap, &keys);
-    let mut store = PytorchStore::from_file(path)
-        .with_top_level_key("state_dict")
+    let store = PytorchStore::from_file(path);
+    let store = if nested {
+        store.with_top_level_key("state_dict")
+    } else {
+        store
+    };
+    let mut store = store
         .remap(remap)
         .map_indices_contiguous(false)
         .allow_partial(true)
