@@ -197,3 +197,55 @@ impl ResNet {
         outs
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny(depth: usize, maxpool: bool) -> ResNetConfig {
+        ResNetConfig {
+            base_channels: 4,
+            maxpool,
+            ..ResNetConfig::mmdet(depth)
+        }
+    }
+
+    #[test]
+    fn bottleneck_resnet_stage_shapes() {
+        let device = Device::flex();
+        let cfg = tiny(50, true);
+        let net = ResNet::new(&cfg, &device);
+        assert_eq!(net.layer3.len(), 6);
+        assert!(net.layer1[0].conv3.is_some() && net.layer1[0].downsample.is_some());
+        let outs = net.forward(Tensor::ones([1, 3, 64, 96], &device));
+        let dims: Vec<[usize; 4]> = outs.iter().map(|t| t.dims()).collect();
+        assert_eq!(
+            dims,
+            vec![
+                [1, 16, 16, 24],
+                [1, 32, 8, 12],
+                [1, 64, 4, 6],
+                [1, 128, 2, 3]
+            ]
+        );
+        assert_eq!(cfg.stage_channels(), vec![16, 32, 64, 128]);
+    }
+
+    #[test]
+    fn basic_trunk_without_maxpool_keeps_stem_stride() {
+        let device = Device::flex();
+        let cfg = ResNetConfig {
+            in_channels: 5,
+            num_stages: 3,
+            strides: vec![1, 2, 2],
+            dilations: vec![1, 1, 1],
+            out_indices: vec![0, 1, 2],
+            ..tiny(18, false)
+        };
+        let net = ResNet::new(&cfg, &device);
+        assert!(net.layer4.is_empty() && net.layer1[0].downsample.is_none());
+        let outs = net.forward(Tensor::ones([2, 5, 32, 32], &device));
+        let dims: Vec<[usize; 4]> = outs.iter().map(|t| t.dims()).collect();
+        assert_eq!(dims, vec![[2, 4, 16, 16], [2, 8, 8, 8], [2, 16, 4, 4]]);
+    }
+}

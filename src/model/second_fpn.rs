@@ -100,3 +100,30 @@ impl SecondFpn {
         Tensor::cat(ups, 1)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn conv_below_one_deconv_from_one_and_concat() {
+        let device = Device::flex();
+        let cfg = SecondFpnConfig {
+            in_channels: vec![2, 3, 4, 5],
+            upsample_strides: vec![0.25, 0.5, 1.0, 2.0],
+            out_channels: vec![1, 2, 3, 4],
+            bn_eps: 1e-3,
+        };
+        let fpn = SecondFpn::new(&cfg, &device);
+        assert!(matches!(fpn.deblocks[0].conv, UpConv::Conv(_)));
+        assert!(matches!(fpn.deblocks[2].conv, UpConv::Deconv(_)));
+        let feats = [
+            Tensor::ones([1, 2, 16, 16], &device),
+            Tensor::ones([1, 3, 8, 8], &device),
+            Tensor::ones([1, 4, 4, 4], &device),
+            Tensor::ones([1, 5, 2, 2], &device),
+        ];
+        assert_eq!(fpn.forward(&feats).dims(), [1, 10, 4, 4]);
+        assert_eq!(fpn.deblocks[1].bn.epsilon, 1e-3);
+    }
+}
