@@ -753,3 +753,43 @@ fn missing_and_unexpected_keys_are_errors() {
     );
     assert_eq!(problems.len(), 2, "{err}");
 }
+
+/// Full-size smoke run (ignored in CI: ~10⁹·10² FLOPs): the official R50 DAIR network with
+/// random weights on a 864×1536 input, through a synthetic lift table, to check every shape
+/// of the real configuration and report the CPU time. Run with
+/// `cargo test --test parity_golden r50_full_size -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn r50_full_size_forward_shapes() {
+    let device = Device::flex();
+    let cfg = ModelConfig::r50_dair_v2x_102();
+    let model = BevHeight::new(&cfg, &device);
+    let (rows, cols) = cfg.feature_size();
+    let shape = FrustumShape {
+        bins: cfg.bins.count,
+        rows,
+        cols,
+    };
+    let (nx, ny) = (cfg.grid.nx(), cfg.grid.ny());
+    // Synthetic table: bin b of pixel (r, c) lands in cell (r + b / 3, c) when inside the grid.
+    let cells = (0..shape.len()).map(|flat| {
+        let (b, r, c) = (flat / (rows * cols), (flat / cols) % rows, flat % cols);
+        let y = r + b / 3;
+        (y < ny && c < nx).then(|| (y * nx + c) as u32)
+    });
+    let pool = PoolIndex::new(&LiftTable::from_cells(shape, nx, ny, cells), &device);
+    let img = Tensor::<4>::zeros([1, 3, cfg.input.height, cfg.input.width], &device);
+    let mlp = Tensor::<2>::zeros([1, 27], &device);
+    let t0 = std::time::Instant::now();
+    let out = model.forward(img, mlp, &pool);
+    let boxes = model.decode(&out, 0, &cfg.decode);
+    println!(
+        "R50 864×1536 forward + decode: {:.2} s, {} boxes",
+        t0.elapsed().as_secs_f32(),
+        boxes.len()
+    );
+    assert_eq!(out.img_feats.dims(), [1, 512, 54, 96]);
+    assert_eq!(out.height_prob.dims(), [1, 90, 54, 96]);
+    assert_eq!(out.bev_feat.dims(), [1, 80, 128, 128]);
+    assert_eq!(out.tasks[1].heatmap.dims(), [1, 2, 128, 128]);
+}
