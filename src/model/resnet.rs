@@ -248,4 +248,108 @@ mod tests {
         let dims: Vec<[usize; 4]> = outs.iter().map(|t| t.dims()).collect();
         assert_eq!(dims, vec![[2, 4, 16, 16], [2, 8, 8, 8], [2, 16, 4, 4]]);
     }
+
+    /// Naive NCHW conv (batch 1, no groups, no bias), for an independent reference. The
+    /// stride `s` is the spec's, not read from the module, so a misplaced stride fails.
+    fn conv_ref(
+        x: &[f32],
+        c_in: usize,
+        h: usize,
+        w: usize,
+        conv: &Conv2d,
+        s: usize,
+    ) -> (Vec<f32>, usize, usize) {
+        let [c_out, _, k, _] = conv.weight.dims();
+        let wt = conv
+            .weight
+            .val()
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("f32");
+        let p = k / 2;
+        let (ho, wo) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
+        let mut y = vec![0.0; c_out * ho * wo];
+        for o in 0..c_out {
+            for i in 0..ho {
+                for j in 0..wo {
+                    let mut acc = 0.0;
+                    for c in 0..c_in {
+                        for a in 0..k {
+                            for b in 0..k {
+                                let (r, q) = (
+                                    (i * s + a) as isize - p as isize,
+                                    (j * s + b) as isize - p as isize,
+                                );
+                                if r >= 0 && q >= 0 && (r as usize) < h && (q as usize) < w {
+                                    acc += wt[((o * c_in + c) * k + a) * k + b]
+                                        * x[(c * h + r as usize) * w + q as usize];
+                                }
+                            }
+                        }
+                    }
+                    y[(o * ho + i) * wo + j] = acc;
+                }
+            }
+        }
+        (y, ho, wo)
+    }
+
+    /// Default-initialised BN in inference: x / sqrt(1 + eps).
+    fn bn_ref(x: Vec<f32>, relu: bool) -> Vec<f32> {
+        let scale = 1.0 / (1.0f32 + BN_EPS as f32).sqrt();
+        x.into_iter()
+            .map(|v| {
+                if relu {
+                    (v * scale).max(0.0)
+                } else {
+                    v * scale
+                }
+            })
+            .collect()
+    }
+
+    /// A Bottleneck block against a hand-written mmdet "pytorch"-style reference: 1×1 → 3×3
+    /// (strided) → 1×1 expansion, BN after each, ReLU between, projection shortcut, ReLU.
+    #[test]
+    fn bottleneck_matches_naive_reference() {
+        let device = Device::flex();
+        let (c_in, planes, h, w) = (3, 2, 7, 6);
+        let block = ResBlock::new(BlockKind::Bottleneck, c_in, planes, 2, 1, &device);
+        let x: Vec<f32> = (0..c_in * h * w)
+            .map(|i| ((i * 37 % 11) as f32 - 5.0) / 4.0)
+            .collect();
+        let got = block
+            .forward(Tensor::from_data(
+                burn::tensor::TensorData::new(x.clone(), [1, c_in, h, w]),
+                &device,
+            ))
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("f32");
+        let (y, h1, w1) = conv_ref(&x, c_in, h, w, &block.conv1, 1);
+        let y = bn_ref(y, true);
+        let (y, h2, w2) = conv_ref(&y, planes, h1, w1, &block.conv2, 2);
+        let y = bn_ref(y, true);
+        let (y, _, _) = conv_ref(
+            &y,
+            planes,
+            h2,
+            w2,
+            block.conv3.as_ref().expect("bottleneck"),
+            1,
+        );
+        let y = bn_ref(y, false);
+        let ds = block.downsample.as_ref().expect("projection");
+        let (sc, hs, ws) = conv_ref(&x, c_in, h, w, &ds.conv, 2);
+        assert_eq!((hs, ws), (h2, w2));
+        let want: Vec<f32> = y
+            .iter()
+            .zip(bn_ref(sc, false))
+            .map(|(a, b)| (a + b).max(0.0))
+            .collect();
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).abs() < 1e-5, "{g} vs {w}");
+        }
+    }
 }
