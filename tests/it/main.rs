@@ -1,0 +1,8 @@
+//! The one integration-test binary: one module per feature (linking the crate once).
+
+mod calib_files;
+mod cli_calib;
+mod eval_cli;
+mod eval_golden;
+mod geometry_golden;
+mod geometry_random;
