@@ -503,6 +503,28 @@ impl ModelConfig {
         Ok(())
     }
 
+    /// The lift geometry this network needs (input size, stride, height bins, BEV grid), for
+    /// [`crate::geometry::Geometry::build`] / [`crate::geometry::build_table`].
+    pub fn geometry_config(&self) -> crate::geometry::GeometryConfig {
+        let axis = |a: &[f64; 3]| crate::geometry::Axis::new(a[0], a[1], a[2]);
+        crate::geometry::GeometryConfig {
+            input_width: self.input.width as u32,
+            input_height: self.input.height as u32,
+            stride: self.input.downsample_factor as u32,
+            lifts: vec![crate::geometry::BinSpec::Height {
+                min: self.bins.min_m,
+                max: self.bins.max_m,
+                count: self.bins.count,
+                alpha: self.bins.alpha,
+            }],
+            grid: crate::geometry::BevGrid {
+                x: axis(&self.grid.x),
+                y: axis(&self.grid.y),
+                z: axis(&self.grid.z),
+            },
+        }
+    }
+
     /// Image-feature map size `(fH, fW)`.
     pub fn feature_size(&self) -> (usize, usize) {
         (
@@ -783,6 +805,12 @@ mod tests {
         assert_eq!(r101.img_backbone.arch().map(|a| a.1[2]), Some(23));
         assert_eq!(ModelConfig::r50_dair_v2x_102().grid.nx(), 128);
         assert!(ModelConfig::preset("nope").is_none());
+    }
+
+    #[test]
+    fn geometry_config_of_r50_is_the_official_dair_geometry() {
+        let geo = ModelConfig::r50_dair_v2x_102().geometry_config();
+        assert_eq!(geo, crate::geometry::GeometryConfig::dair_r50_102());
     }
 
     #[test]

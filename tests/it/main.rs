@@ -6,3 +6,4 @@ mod eval_cli;
 mod eval_golden;
 mod geometry_golden;
 mod geometry_random;
+mod model_parity;

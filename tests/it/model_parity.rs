@@ -15,13 +15,17 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use bevheight::geometry::{FrustumShape, LiftTable};
+use bevheight::geometry::mlp_input::mlp_input;
+use bevheight::geometry::{
+    Frustum, FrustumShape, ImageTransform, LiftCamera, LiftKind, LiftTable, build_table,
+};
 use bevheight::model::config::ModelConfig;
 use bevheight::model::decode::{Detection, decode_task};
 use bevheight::model::weights::{self, KeyProblem, WeightsError};
 use bevheight::model::{BevHeight, PoolIndex, task_maps};
 use burn::store::ModuleSnapshot;
 use burn::tensor::{Device, Tensor, TensorData};
+use nalgebra::Matrix4;
 use safetensors::{Dtype, SafeTensors};
 
 /// End-to-end bound for tensors downstream of the ill-conditioned height branch (README: 1e-4
@@ -110,6 +114,28 @@ fn golden_lift_table(g: &BTreeMap<String, HostTensor>, cfg: &ModelConfig) -> Lif
             .then(|| (y * nx + x) as u32)
     });
     LiftTable::from_cells(shape, nx as usize, ny as usize, cells)
+}
+
+/// Geometry computed by `bevheight::geometry` from the golden's float32 `mats.*`: the lift
+/// table, the 27-value MLP input and the official frustum buffer.
+fn computed_geometry(
+    g: &BTreeMap<String, HostTensor>,
+    cfg: &ModelConfig,
+) -> (LiftTable, [f32; 27], Vec<f32>) {
+    let m4 = |n: &str| {
+        let v: Vec<f64> = g[n].f32s[..16].iter().map(|&x| x as f64).collect();
+        Matrix4::from_row_slice(&v)
+    };
+    let geo = cfg.geometry_config();
+    let k = m4("mats.intrin_mats").fixed_view::<3, 3>(0, 0).into_owned();
+    let ida = ImageTransform::from_matrix(&m4("mats.ida_mats"), geo.input_width, geo.input_height);
+    let bda = m4("mats.bda_mat").fixed_view::<3, 3>(0, 0).into_owned();
+    let sensor2ego = m4("mats.sensor2ego_mats");
+    let camera = LiftCamera::new(&k, &sensor2ego, ida, bda);
+    let frustum = Frustum::new(geo.input_width, geo.input_height, geo.stride, &geo.lifts[0]);
+    let table = build_table(&camera, &frustum, &geo.grid, LiftKind::Height);
+    let mlp = mlp_input(&k, &ida, &bda, &sensor2ego);
+    (table, mlp, frustum.to_official_buffer())
 }
 
 /// One row of the parity table.
@@ -466,14 +492,50 @@ fn golden_parity() {
     let [h, w] = [img.shape[4], img.shape[5]];
     let img: Tensor<4> =
         Tensor::from_data(TensorData::new(img.f32s.clone(), [1, 3, h, w]), &device);
-    let mlp: Tensor<2> = to_device(&g["mlp_input_raw"], &device);
-    let table = golden_lift_table(&g, &cfg);
+    // Geometry from bevheight::geometry (the lead's lift), checked against the golden's own.
+    let (table, mlp_values, frustum_buffer) = computed_geometry(&g, &cfg);
+    let frustum_diff = frustum_buffer
+        .iter()
+        .zip(&fvals)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    println!("frustum: checkpoint buffer vs geometry::Frustum max |Δ| {frustum_diff:.2e}");
+    assert!(frustum_diff <= 1e-4, "frustum differs by {frustum_diff}");
+    for (i, (a, b)) in mlp_values.iter().zip(&g["mlp_input_raw"].f32s).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-6 * b.abs().max(1.0),
+            "mlp_input[{i}]: {a} vs {b}"
+        );
+    }
+    let golden_table = golden_lift_table(&g, &cfg);
     assert_eq!(
-        table.kept(),
+        golden_table.kept(),
         39_454,
         "README: 39,454 frustum points land in the grid"
     );
+    let mismatched = {
+        let pairs = |t: &LiftTable| -> std::collections::BTreeSet<(u32, u32)> {
+            t.point_index
+                .iter()
+                .copied()
+                .zip(t.cell_index.iter().copied())
+                .collect()
+        };
+        pairs(&table)
+            .symmetric_difference(&pairs(&golden_table))
+            .count()
+    };
+    println!(
+        "lift table: {} kept points, {mismatched} (point, cell) pairs differ from geom_voxel_int",
+        table.kept()
+    );
+    assert!(
+        mismatched <= 2,
+        "README rule 3: expect ≈ 0 voxel mismatches"
+    );
+    let mlp: Tensor<2> = Tensor::from_data(TensorData::new(mlp_values.to_vec(), [1, 27]), &device);
     let pool = PoolIndex::new(&table, &device);
+    let golden_pool = PoolIndex::new(&golden_table, &device);
 
     let t0 = std::time::Instant::now();
     let out = model.forward(img, mlp.clone(), &pool);
@@ -524,7 +586,7 @@ fn golden_parity() {
         ),
         compare(
             "bev_feat ← golden prob+context",
-            &bevheight::model::voxel_pool(gt("height_prob"), gt("context"), &pool),
+            &bevheight::model::voxel_pool(gt("height_prob"), gt("context"), &golden_pool),
             &g["bev_feat"],
             1e-4,
         ),
@@ -757,7 +819,7 @@ fn missing_and_unexpected_keys_are_errors() {
 /// Full-size smoke run (ignored in CI: ~10⁹·10² FLOPs): the official R50 DAIR network with
 /// random weights on a 864×1536 input, through a synthetic lift table, to check every shape
 /// of the real configuration and report the CPU time. Run with
-/// `cargo test --test parity_golden r50_full_size -- --ignored --nocapture`.
+/// `cargo test --test it r50_full_size -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn r50_full_size_forward_shapes() {
