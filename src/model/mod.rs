@@ -9,12 +9,18 @@
 //! input) comes from [`crate::geometry`].
 //!
 //! ```text
-//! let model = BevHeight::new(&cfg, &device);                      // random init
-//! weights::load_safetensors(&mut model, &cfg, path)?;             // or load_lightning_ckpt
-//! let pool = PoolIndex::new(&lift_table, &device);                // once per calibration
-//! let out = model.forward(img, mlp_input, &pool);                 // all intermediates
+//! let device = Device::flex();                                    // never Device::default()
+//! let cfg = ModelConfig::r50_dair_v2x_102();                      // or from_yaml / from_official
+//! let mut model = BevHeight::new(&cfg, &device);                  // random init
+//! let report = weights::load(&mut model, &cfg, path)?;            // .safetensors or .ckpt
+//! let geo = Geometry::build(&calib, &cfg.geometry_config(), gen)?; // crate::geometry
+//! let pool = PoolIndex::new(&geo.tables[0], &device);             // once per calibration
+//! let mlp = Tensor::<2>::from_data(TensorData::new(geo.mlp_input.to_vec(), [1, 27]), &device);
+//! let out = model.forward(img, mlp, &pool);                       // every intermediate
 //! let boxes = model.decode(&out, 0, &cfg.decode);                 // image 0 of the batch
 //! ```
+//! `report.frustum` is the checkpoint's `backbone.frustum` buffer, to compare with
+//! `geometry::Frustum::to_official_buffer` (bins differ between the CVPR repo and BEVHeight++).
 
 pub mod bev_head;
 pub mod config;
