@@ -6,5 +6,7 @@
 pub mod calib;
 pub mod cli;
 pub mod eval;
+pub mod frame;
 pub mod geometry;
+pub mod live;
 pub mod model;
