@@ -22,6 +22,8 @@
 //! `report.frustum` is the checkpoint's `backbone.frustum` buffer, to compare with
 //! `geometry::Frustum::to_official_buffer` (bins differ between the CVPR repo and BEVHeight++).
 
+#![deny(missing_docs)]
+
 pub mod bev_head;
 pub mod config;
 pub mod decode;
