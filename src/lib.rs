@@ -10,4 +10,5 @@ pub mod eval;
 pub mod frame;
 pub mod geometry;
 pub mod live;
+pub mod model;
 pub mod msgs;

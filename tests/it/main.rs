@@ -12,5 +12,6 @@ mod geometry_golden;
 mod geometry_random;
 mod live_calibration;
 mod malformed_inputs;
+mod model_parity;
 mod py;
 mod tf_buffer;
