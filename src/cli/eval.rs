@@ -8,7 +8,10 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
 
-use crate::eval::{Class, EvalError, Sampling, evaluate_dirs, plot::write_pr_plots};
+use crate::eval::dair::DEFAULT_SCORE_THRESHOLD;
+use crate::eval::{
+    Class, EvalError, Report, Sampling, evaluate_dair, evaluate_dirs, plot::write_pr_plots,
+};
 
 /// Arguments of `bevheight eval`.
 #[derive(Debug, Args)]
@@ -23,6 +26,35 @@ pub struct EvalArgs {
 pub enum EvalCommand {
     /// KITTI-format AP exactly as the official DAIR-V2X-I / BEVHeight evaluator.
     Kitti(KittiArgs),
+    /// A DAIR-V2X-I folder and road-frame detections, converted to KITTI objects as the
+    /// official `dair2kitti` / `result2kitti`, then evaluated as `eval kitti`.
+    Dair(DairArgs),
+}
+
+/// Arguments of `bevheight eval dair`.
+#[derive(Debug, Args)]
+pub struct DairArgs {
+    /// DAIR-V2X-I root (`label/camera/{id}.json`, `calib/camera_intrinsic/{id}.json`,
+    /// `calib/virtuallidar_to_camera/{id}.json`).
+    #[arg(long)]
+    pub root: PathBuf,
+    /// Detections: a JSON object mapping frame id to a list of boxes
+    /// `{"class", "x", "y", "z" (bottom centre, road frame), "l", "w", "h", "yaw", "score"}`;
+    /// its ids define the frames.
+    #[arg(long)]
+    pub pred: PathBuf,
+    /// Write the AP numbers as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write precision–recall PNGs into this folder.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    /// Classes to evaluate, comma separated (Car, Pedestrian, Cyclist, Bus).
+    #[arg(long, value_delimiter = ',', default_value = "Car,Pedestrian,Cyclist")]
+    pub classes: Vec<String>,
+    /// Keep only detections scoring strictly more than this (official: 0.45).
+    #[arg(long, default_value_t = DEFAULT_SCORE_THRESHOLD)]
+    pub score_threshold: f64,
 }
 
 /// Arguments of `bevheight eval kitti`.
@@ -49,6 +81,7 @@ pub struct KittiArgs {
 pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     match args.command {
         EvalCommand::Kitti(args) => run_kitti(args),
+        EvalCommand::Dair(args) => run_dair(args),
     }
 }
 
@@ -68,21 +101,40 @@ fn parse_classes(names: &[String]) -> Result<Vec<Class>, EvalError> {
 fn run_kitti(args: KittiArgs) -> anyhow::Result<ExitCode> {
     let classes = parse_classes(&args.classes)?;
     let report = evaluate_dirs(&args.gt, &args.pred, &classes)?;
+    output(&report, args.json.as_deref(), args.plots.as_deref())
+}
+
+fn run_dair(args: DairArgs) -> anyhow::Result<ExitCode> {
+    let classes = parse_classes(&args.classes)?;
+    anyhow::ensure!(
+        args.score_threshold.is_finite(),
+        "--score-threshold must be a finite number"
+    );
+    let report = evaluate_dair(&args.root, &args.pred, &classes, args.score_threshold)?;
+    output(&report, args.json.as_deref(), args.plots.as_deref())
+}
+
+/// Prints the tables and writes the optional JSON and plots.
+fn output(
+    report: &Report,
+    json: Option<&std::path::Path>,
+    plots: Option<&std::path::Path>,
+) -> anyhow::Result<ExitCode> {
     tracing::info!(frames = report.evaluation.num_frames, "evaluated");
     for sampling in Sampling::ALL {
         println!("{}", report.format_tables(sampling));
     }
     println!("{}", report.format_paper_table());
-    if let Some(path) = &args.json {
+    if let Some(path) = json {
         let text =
             serde_json::to_string_pretty(&report.to_json()).map_err(|source| EvalError::Json {
-                path: path.clone(),
+                path: path.to_path_buf(),
                 source,
             })?;
         std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
         tracing::info!(file = %path.display(), "JSON written");
     }
-    if let Some(dir) = &args.plots {
+    if let Some(dir) = plots {
         let files = write_pr_plots(&report.evaluation, dir)?;
         tracing::info!(dir = %dir.display(), count = files.len(), "precision-recall plots written");
     }

@@ -2,6 +2,7 @@
 //! evaluator (`evaluators/kitti_utils/eval.py`): AP|R40 and AP|R11 for 2D, BEV and 3D boxes
 //! and AOS, at the strict and loose min-overlap sets.
 //!
+//! - [`dair`]: DAIR-V2X-I labels and road-frame detections converted as the official scripts.
 //! - [`label`]: KITTI label / prediction text files.
 //! - [`frames`]: pairs the prediction folder with the ground-truth folder.
 //! - [`iou`]: 2D, rotated BEV and 3D overlaps (exact polygon clipping, `f64`).
@@ -21,6 +22,7 @@
 
 #![deny(missing_docs)]
 
+pub mod dair;
 pub mod error;
 pub mod frames;
 pub mod iou;
@@ -29,6 +31,7 @@ pub mod label;
 pub mod plot;
 pub mod report;
 
+pub use dair::{RoadBox, evaluate_dair};
 pub use error::{EvalError, Result};
 pub use frames::{Frame, load_frames};
 pub use kitti::{Class, Evaluation, Metric, Overlap, evaluate};
