@@ -490,7 +490,8 @@ pub fn prediction_to_kitti(
     let Some(name) = prediction_class(&b.class)? else {
         return Ok(None);
     };
-    if !(b.score > threshold) {
+    // `score > threshold` as in Python: a NaN score is dropped too.
+    if b.score.partial_cmp(&threshold) != Some(std::cmp::Ordering::Greater) {
         return Ok(None);
     }
     let bottom = [b.x, b.y, b.z];

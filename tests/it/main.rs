@@ -3,6 +3,7 @@
 mod calib_files;
 mod cli_calib;
 mod eval_cli;
+mod eval_dair;
 mod eval_golden;
 mod frame_decode;
 mod geometry_golden;
