@@ -619,7 +619,7 @@ pub fn load_dair_frames(
         let gt_path = label_path(root, id);
         if !gt_path.is_file() {
             return Err(EvalError::MissingGroundTruth {
-                pred: pred_path.join(id),
+                pred: pred_path.to_path_buf(),
                 gt: gt_path,
             });
         }
@@ -712,6 +712,35 @@ mod tests {
             Some("000123")
         );
         assert_eq!(normalize_frame_id("abc"), None);
+    }
+
+    #[test]
+    fn prediction_file_ids() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.json");
+        let b = r#"{"class": "car", "x": 1, "y": 2, "z": 0, "l": 4, "w": 2, "h": 1.5, "yaw": 0, "score": 0.9}"#;
+        std::fs::write(&path, format!(r#"{{"image/000007.jpg": [{b}], "3": []}}"#)).unwrap();
+        let preds = read_predictions(&path).unwrap();
+        let ids: Vec<_> = preds.keys().map(String::as_str).collect();
+        assert_eq!(ids, ["000003", "000007"]);
+        assert_eq!(preds["000007"][0].l, 4.0);
+        std::fs::write(&path, r#"{"7": [], "000007": []}"#).unwrap();
+        let msg = read_predictions(&path).unwrap_err().to_string();
+        assert!(msg.contains("p.json") && msg.contains("twice"), "{msg}");
+        std::fs::write(&path, r#"{"x7": []}"#).unwrap();
+        assert!(read_predictions(&path).is_err());
+        std::fs::write(
+            &path,
+            format!(r#"{{"1": [{}]}}"#, b.replace(", \"score\": 0.9", "")),
+        )
+        .unwrap();
+        let msg = read_predictions(&path).unwrap_err().to_string();
+        assert!(msg.contains("p.json") && msg.contains("score"), "{msg}");
+        // A prediction frame without a label file.
+        let msg = load_dair_frames(dir.path(), &preds, 0.45, &path)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("label/camera/000003.json"), "{msg}");
     }
 
     #[test]
