@@ -4,6 +4,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod bench;
+pub mod calib;
+pub mod eval;
 pub mod synth;
 
 /// Top-level arguments of the `bevheight` binary.
@@ -29,7 +32,7 @@ pub enum Command {
     /// Replay a rosbag2 through the detector.
     Replay(PendingArgs),
     /// Evaluate detections (KITTI / DAIR-V2X-I AP).
-    Eval(PendingArgs),
+    Eval(eval::EvalArgs),
     /// Convert a dataset to a rosbag2.
     Convert(PendingArgs),
     /// Generate synthetic roadside scenes.
@@ -39,7 +42,11 @@ pub enum Command {
     /// Import an official PyTorch checkpoint.
     Import(PendingArgs),
     /// Benchmarks that print a table.
-    Bench(PendingArgs),
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+    /// Inspect and validate calibration files.
+    #[command(subcommand)]
+    Calib(calib::CalibCommand),
     /// Run the embedded default model on a shipped scene.
     Demo(PendingArgs),
 }
@@ -69,11 +76,12 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Node(_) => "node",
         Command::Detect(_) => "detect",
         Command::Replay(_) => "replay",
-        Command::Eval(_) => "eval",
+        Command::Eval(args) => return eval::run(args),
         Command::Convert(_) => "convert",
         Command::Train(_) => "train",
         Command::Import(_) => "import",
-        Command::Bench(_) => "bench",
+        Command::Bench(cmd) => return bench::run(cmd),
+        Command::Calib(cmd) => return calib::run(cmd),
         Command::Demo(_) => "demo",
     };
     Ok(not_built(name))
