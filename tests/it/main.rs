@@ -15,4 +15,5 @@ mod live_calibration;
 mod malformed_inputs;
 mod model_parity;
 mod py;
+mod synth;
 mod tf_buffer;

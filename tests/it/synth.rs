@@ -1,4 +1,4 @@
-//! Generator tests: labels against the render, geometry, determinism and the written files.
+//! Synthetic scene generator: labels against the render, geometry, determinism and the written files.
 
 use std::collections::BTreeMap;
 use std::path::Path;
