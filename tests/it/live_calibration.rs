@@ -355,14 +355,12 @@ fn pitch_changes_at_high_rate_never_block_or_tear_a_reader() {
     assert!(status.coalesced > 0 && builds < written.len() as u64);
     assert!(seen.len() >= 2, "the reader saw {} snapshots", seen.len());
 
-    // A reader never waits on a rebuild: it never slept, and no call took 1 ms.
-    if let Some(v) = voluntary {
-        assert_eq!(v, 0, "the reader thread blocked {v} times");
-    }
-    assert!(
-        max_unpreempted < Duration::from_millis(1),
-        "current() took {max_unpreempted:?}"
-    );
+    // A reader never waits on a rebuild: it never slept (every lock or condvar wait is a
+    // voluntary context switch; a `current()` that took the worker's lock fails here). Call
+    // durations are printed above but not asserted: on a shared VM, time stolen by the host
+    // shows up as multi-millisecond calls that no scheduler counter reports.
+    let voluntary = voluntary.expect("/proc/thread-self/status is readable on Linux");
+    assert_eq!(voluntary, 0, "the reader thread blocked {voluntary} times");
 
     // Every snapshot is internally consistent: it is exactly the build of its own calibration,
     // and that calibration is the one requested for its generation.
