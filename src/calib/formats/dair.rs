@@ -3,11 +3,11 @@
 //!
 //! The road frame is the virtual-LiDAR frame (its z = 0 plane is the reference plane).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::matrix3;
+use super::{matrix3, sibling};
 use crate::calib::error::CalibError;
 use crate::calib::extrinsics::Extrinsics;
 use crate::calib::fields::{Fields, parse_json, read};
@@ -21,16 +21,6 @@ pub const DAIR_IMAGE_SIZE: (u32, u32) = (1920, 1080);
 pub const INTRINSIC_DIR: &str = "camera_intrinsic";
 /// Folder of the extrinsic JSONs inside `calib/`.
 pub const EXTRINSIC_DIR: &str = "virtuallidar_to_camera";
-
-/// The sibling file of `path` in folder `dir` (same file name, `../dir/name`).
-fn sibling(path: &Path, dir: &str) -> PathBuf {
-    let name = path.file_name().unwrap_or_default();
-    path.parent()
-        .and_then(Path::parent)
-        .unwrap_or(Path::new("."))
-        .join(dir)
-        .join(name)
-}
 
 /// Parses a DAIR intrinsic JSON.
 pub fn parse_intrinsics(file: &Path) -> Result<Intrinsics, CalibError> {

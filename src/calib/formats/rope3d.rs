@@ -2,10 +2,11 @@
 //! `a b c d` in camera coordinates). The road frame is derived from the plane as the official
 //! `get_cam2lidar` does: origin on the ground below the camera, z up, x forward, y left.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
+use super::sibling;
 use crate::calib::error::CalibError;
 use crate::calib::extrinsics::Extrinsics;
 use crate::calib::fields::read;
@@ -113,15 +114,6 @@ pub fn rotation_onto(from: &Vector3<f64>, to: &Vector3<f64>) -> Matrix3<f64> {
         };
     }
     *Rotation3::from_axis_angle(&Unit::new_normalize(axis), cos.acos()).matrix()
-}
-
-fn sibling(path: &Path, dir: &str) -> PathBuf {
-    let name = path.file_name().unwrap_or_default();
-    path.parent()
-        .and_then(Path::parent)
-        .unwrap_or(Path::new("."))
-        .join(dir)
-        .join(name)
 }
 
 /// Loads a Rope3D calibration given its calib or denorm file; the other is found beside it.
