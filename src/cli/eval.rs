@@ -43,6 +43,17 @@ pub struct DairArgs {
     /// its ids define the frames.
     #[arg(long)]
     pub pred: PathBuf,
+    /// Classes and where to write the results.
+    #[command(flatten)]
+    pub output: OutputArgs,
+    /// Keep only detections scoring strictly more than this (official: 0.45).
+    #[arg(long, default_value_t = DEFAULT_SCORE_THRESHOLD)]
+    pub score_threshold: f64,
+}
+
+/// The output options shared by every `eval` subcommand.
+#[derive(Debug, Args)]
+pub struct OutputArgs {
     /// Write the AP numbers as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -52,9 +63,6 @@ pub struct DairArgs {
     /// Classes to evaluate, comma separated (Car, Pedestrian, Cyclist, Bus).
     #[arg(long, value_delimiter = ',', default_value = "Car,Pedestrian,Cyclist")]
     pub classes: Vec<String>,
-    /// Keep only detections scoring strictly more than this (official: 0.45).
-    #[arg(long, default_value_t = DEFAULT_SCORE_THRESHOLD)]
-    pub score_threshold: f64,
 }
 
 /// Arguments of `bevheight eval kitti`.
@@ -66,15 +74,9 @@ pub struct KittiArgs {
     /// Prediction folder (`NNNNNN.txt` with scores); its files define the frames.
     #[arg(long)]
     pub pred: PathBuf,
-    /// Write the AP numbers as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Write precision–recall PNGs into this folder.
-    #[arg(long)]
-    pub plots: Option<PathBuf>,
-    /// Classes to evaluate, comma separated (Car, Pedestrian, Cyclist, Bus).
-    #[arg(long, value_delimiter = ',', default_value = "Car,Pedestrian,Cyclist")]
-    pub classes: Vec<String>,
+    /// Classes and where to write the results.
+    #[command(flatten)]
+    pub output: OutputArgs,
 }
 
 /// Runs `bevheight eval …`.
@@ -99,19 +101,27 @@ fn parse_classes(names: &[String]) -> Result<Vec<Class>, EvalError> {
 }
 
 fn run_kitti(args: KittiArgs) -> anyhow::Result<ExitCode> {
-    let classes = parse_classes(&args.classes)?;
+    let classes = parse_classes(&args.output.classes)?;
     let report = evaluate_dirs(&args.gt, &args.pred, &classes)?;
-    output(&report, args.json.as_deref(), args.plots.as_deref())
+    output(
+        &report,
+        args.output.json.as_deref(),
+        args.output.plots.as_deref(),
+    )
 }
 
 fn run_dair(args: DairArgs) -> anyhow::Result<ExitCode> {
-    let classes = parse_classes(&args.classes)?;
+    let classes = parse_classes(&args.output.classes)?;
     anyhow::ensure!(
         args.score_threshold.is_finite(),
         "--score-threshold must be a finite number"
     );
     let report = evaluate_dair(&args.root, &args.pred, &classes, args.score_threshold)?;
-    output(&report, args.json.as_deref(), args.plots.as_deref())
+    output(
+        &report,
+        args.output.json.as_deref(),
+        args.output.plots.as_deref(),
+    )
 }
 
 /// Prints the tables and writes the optional JSON and plots.

@@ -6,11 +6,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use crate::support::camera_info;
 use bevheight::calib::{CalibFormat, CalibrationFile, CameraPose, Extrinsics, Intrinsics};
 use bevheight::geometry::{Geometry, GeometryConfig};
-use bevheight::live::{
-    CalibrationStore, CameraInfoFields, ParamValue, Roi, Source, StoreConfig, Update,
-};
+use bevheight::live::{CalibrationStore, ParamValue, Source, StoreConfig, Update};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 const WAIT: Duration = Duration::from_secs(60);
@@ -40,19 +39,6 @@ fn file(pitch_deg: f64) -> CalibrationFile {
 }
 
 const K: [f64; 9] = [2000.0, 0.0, 950.0, 0.0, 2000.0, 530.0, 0.0, 0.0, 1.0];
-
-fn camera_info(k: [f64; 9]) -> CameraInfoFields<'static> {
-    CameraInfoFields {
-        width: 1920,
-        height: 1080,
-        distortion_model: "plumb_bob",
-        d: &[0.0; 5],
-        k,
-        binning_x: 0,
-        binning_y: 0,
-        roi: Roi::default(),
-    }
-}
 
 fn store(config: GeometryConfig) -> CalibrationStore {
     CalibrationStore::new(StoreConfig::new(config)).expect("worker thread")

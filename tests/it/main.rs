@@ -15,5 +15,6 @@ mod live_calibration;
 mod malformed_inputs;
 mod model_parity;
 mod py;
+mod support;
 mod synth;
 mod tf_buffer;

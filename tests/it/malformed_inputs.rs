@@ -3,12 +3,12 @@
 
 use std::time::Duration;
 
+use crate::support::camera_info;
 use bevheight::calib::{CalibFormat, CalibrationFile, CameraPose, Extrinsics, Intrinsics};
 use bevheight::frame::{decode_compressed, decode_raw};
 use bevheight::geometry::GeometryConfig;
 use bevheight::live::{
-    CalibrationStore, CameraInfoFields, Diagnostics, Level, ParamValue, Roi, StampedTransform,
-    StoreConfig, TfBuffer,
+    CalibrationStore, Diagnostics, Level, ParamValue, StampedTransform, StoreConfig, TfBuffer,
 };
 use image::codecs::jpeg::JpegEncoder;
 use image::codecs::png::PngEncoder;
@@ -30,19 +30,6 @@ fn png() -> Vec<u8> {
         .write_image(&img, 8, 8, ExtendedColorType::Rgb8)
         .unwrap();
     out
-}
-
-fn info(k: [f64; 9]) -> CameraInfoFields<'static> {
-    CameraInfoFields {
-        width: 1920,
-        height: 1080,
-        distortion_model: "plumb_bob",
-        d: &[0.0; 5],
-        k,
-        binning_x: 0,
-        binning_y: 0,
-        roi: Roi::default(),
-    }
 }
 
 fn tf(translation: [f64; 3], rotation: [f64; 4]) -> StampedTransform {
@@ -123,7 +110,7 @@ fn every_malformed_input_is_counted_by_its_cause() {
         ([0.0; 9], "camera_info_uncalibrated"),
         (nan_k, "camera_info_k_not_finite"),
     ] {
-        let r = store.set_camera_info(&info(k)).unwrap_err();
+        let r = store.set_camera_info(&camera_info(k)).unwrap_err();
         assert_eq!(r.cause, want, "{}", r.reason);
         count(r.cause, &mut diag);
     }
