@@ -6,7 +6,11 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod calib;
+pub mod detect;
 pub mod eval;
+pub mod import;
+pub mod model_args;
+pub mod preset;
 pub mod synth;
 
 /// Top-level arguments of the `bevheight` binary.
@@ -28,7 +32,7 @@ pub enum Command {
     /// Run the ROS 2 node.
     Node(PendingArgs),
     /// Detect 3D boxes in one image.
-    Detect(PendingArgs),
+    Detect(detect::DetectArgs),
     /// Replay a rosbag2 through the detector.
     Replay(PendingArgs),
     /// Evaluate detections (KITTI / DAIR-V2X-I AP).
@@ -39,8 +43,11 @@ pub enum Command {
     Synth(synth::SynthArgs),
     /// Train a model in burn.
     Train(PendingArgs),
-    /// Import an official PyTorch checkpoint.
-    Import(PendingArgs),
+    /// Import an official PyTorch checkpoint into a `.bpk` model package.
+    Import(import::ImportArgs),
+    /// Model presets.
+    #[command(subcommand)]
+    Preset(preset::PresetCommand),
     /// Benchmarks that print a table.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -74,12 +81,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let name = match cli.command {
         Command::Synth(args) => return synth::run(&args),
         Command::Node(_) => "node",
-        Command::Detect(_) => "detect",
+        Command::Detect(args) => return detect::run(&args),
         Command::Replay(_) => "replay",
         Command::Eval(args) => return eval::run(args),
         Command::Convert(_) => "convert",
         Command::Train(_) => "train",
-        Command::Import(_) => "import",
+        Command::Import(args) => return import::run(&args),
+        Command::Preset(cmd) => return preset::run(&cmd),
         Command::Bench(cmd) => return bench::run(cmd),
         Command::Calib(cmd) => return calib::run(cmd),
         Command::Demo(_) => "demo",

@@ -3,6 +3,8 @@
 //! A snapshot is immutable. The node builds a new one off the hot path when the calibration
 //! changes and swaps it in atomically; a frame keeps the snapshot it started with.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use serde::{Deserialize, Serialize};
 
 use super::bins::BinSpec;
@@ -69,9 +71,15 @@ pub enum GeometryError {
     EmptyGrid,
 }
 
+/// Source of [`Geometry::id`].
+static NEXT_GEOMETRY_ID: AtomicU64 = AtomicU64::new(1);
+
 /// One calibration generation's geometry: lift camera, frustums, lift tables and MLP input.
 #[derive(Debug, Clone)]
 pub struct Geometry {
+    /// Process-unique identity of this snapshot (clones share it): lets consumers cache
+    /// per-snapshot device data (e.g. pooling indices) without comparing tables.
+    pub id: u64,
     /// Monotonic calibration generation this snapshot belongs to.
     pub generation: u64,
     /// The calibration it was built from.
@@ -151,6 +159,7 @@ impl Geometry {
             &extr.camera_to_road_matrix(),
         );
         Ok(Self {
+            id: NEXT_GEOMETRY_ID.fetch_add(1, Ordering::Relaxed),
             generation,
             calibration: calibration.clone(),
             config: config.clone(),
