@@ -14,4 +14,5 @@ pub mod geometry;
 pub mod live;
 pub mod model;
 pub mod msgs;
+pub mod parity;
 pub mod viz;

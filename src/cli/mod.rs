@@ -10,6 +10,7 @@ pub mod detect;
 pub mod eval;
 pub mod import;
 pub mod model_args;
+pub mod parity;
 pub mod preset;
 pub mod synth;
 
@@ -45,6 +46,8 @@ pub enum Command {
     Train(PendingArgs),
     /// Import an official PyTorch checkpoint into a `.bpk` model package.
     Import(import::ImportArgs),
+    /// Compare the network with an official golden (tensor table; exit 1 on failure).
+    Parity(parity::ParityArgs),
     /// Model presets.
     #[command(subcommand)]
     Preset(preset::PresetCommand),
@@ -88,6 +91,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(_) => "train",
         Command::Import(args) => return import::run(&args),
         Command::Preset(cmd) => return preset::run(&cmd),
+        Command::Parity(args) => return parity::run(&args),
         Command::Bench(cmd) => return bench::run(cmd),
         Command::Calib(cmd) => return calib::run(cmd),
         Command::Demo(_) => "demo",
