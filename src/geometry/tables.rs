@@ -26,35 +26,150 @@ pub fn frustum_cells(
 ) -> Vec<u32> {
     let shape = frustum.shape();
     let pixels = shape.rows * shape.cols;
-    let rays: Vec<_> = frustum
-        .ys
-        .iter()
-        .flat_map(|&v| frustum.xs.iter().map(move |&u| (u, v)))
-        .map(|(u, v)| {
-            let ray = camera.ray(u, v);
-            (ray, 1.0 / ray.z)
-        })
-        .collect();
+    let mut rays = RaysSoa::with_capacity(pixels);
+    for &v in &frustum.ys {
+        for &u in &frustum.xs {
+            rays.push(camera.ray(u, v));
+        }
+    }
     let centre = camera.centre();
-    let indexer = grid.indexer();
-    let bda = camera.has_bda();
     let mut cells = vec![DROPPED; shape.len()];
+    if camera.has_bda() {
+        // Rare (training augmentation): the general per-point path.
+        let indexer = grid.indexer();
+        for (b, &bin) in frustum.bins.iter().enumerate() {
+            let out = &mut cells[b * pixels..(b + 1) * pixels];
+            for (p, cell) in out.iter_mut().enumerate() {
+                let ray = nalgebra::Vector3::new(rays.x[p], rays.y[p], rays.z[p]);
+                let point = match kind {
+                    LiftKind::Height => lift_ray_height_inv(&centre, &ray, rays.inv_z[p], bin),
+                    LiftKind::Depth => (bin > 0.0).then(|| centre + ray * bin),
+                };
+                if let Some(c) = point.and_then(|q| indexer.cell_of(&camera.apply_bda(q))) {
+                    *cell = c;
+                }
+            }
+        }
+        return cells;
+    }
+    let bounds = CellBounds::new(grid);
     for (b, &bin) in frustum.bins.iter().enumerate() {
         let out = &mut cells[b * pixels..(b + 1) * pixels];
-        for (cell, (ray, inv_ray_z)) in out.iter_mut().zip(&rays) {
-            let point = match kind {
-                LiftKind::Height => lift_ray_height_inv(&centre, ray, *inv_ray_z, bin),
-                LiftKind::Depth => (bin > 0.0).then(|| centre + ray * bin),
-            };
-            if let Some(p) = point {
-                let p = if bda { camera.apply_bda(p) } else { p };
-                if let Some(c) = indexer.cell_of(&p) {
-                    *cell = c;
+        match kind {
+            LiftKind::Height => height_bin_cells(&rays, centre, bin, &bounds, out),
+            LiftKind::Depth => {
+                if bin > 0.0 {
+                    depth_bin_cells(&rays, centre, bin, &bounds, out);
                 }
             }
         }
     }
     cells
+}
+
+/// Pixel rays as structure-of-arrays, so the per-bin loops below vectorise.
+struct RaysSoa {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    inv_z: Vec<f64>,
+}
+
+impl RaysSoa {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            x: Vec::with_capacity(n),
+            y: Vec::with_capacity(n),
+            z: Vec::with_capacity(n),
+            inv_z: Vec::with_capacity(n),
+        }
+    }
+
+    fn push(&mut self, ray: nalgebra::Vector3<f64>) {
+        self.x.push(ray.x);
+        self.y.push(ray.y);
+        self.z.push(ray.z);
+        self.inv_z.push(1.0 / ray.z);
+    }
+}
+
+/// The grid's indexing constants, flattened for the branch-free loops. The arithmetic is the
+/// same as [`super::grid::AxisIndexer::index`]: `s = (v − lower)·(1/step)`, kept when
+/// `−1 < s < cells`, index `s` truncated toward zero.
+struct CellBounds {
+    lower: [f64; 3],
+    inv_step: [f64; 3],
+    cells: [f64; 3],
+    nx: u32,
+}
+
+impl CellBounds {
+    fn new(grid: &BevGrid) -> Self {
+        let axes = [grid.x, grid.y, grid.z];
+        Self {
+            lower: axes.map(|a| a.lower),
+            inv_step: axes.map(|a| 1.0 / a.step),
+            cells: axes.map(|a| a.cells() as f64),
+            nx: grid.nx() as u32,
+        }
+    }
+
+    /// The cell of `(x, y, z)` or [`DROPPED`]; written without branches.
+    #[inline(always)]
+    fn cell(&self, x: f64, y: f64, z: f64, valid: bool) -> u32 {
+        let sx = (x - self.lower[0]) * self.inv_step[0];
+        let sy = (y - self.lower[1]) * self.inv_step[1];
+        let sz = (z - self.lower[2]) * self.inv_step[2];
+        let inside = valid
+            & (sx > -1.0)
+            & (sx < self.cells[0])
+            & (sy > -1.0)
+            & (sy < self.cells[1])
+            & (sz > -1.0)
+            & (sz < self.cells[2]);
+        let cell = (sy as u32).wrapping_mul(self.nx).wrapping_add(sx as u32);
+        if inside { cell } else { DROPPED }
+    }
+}
+
+/// One height bin over every pixel: the ray meets the plane `z = bin` at
+/// `t = (bin − c_z)/r_z` (as [`lift_ray_height_inv`]); `t` must be positive and finite.
+fn height_bin_cells(
+    rays: &RaysSoa,
+    centre: nalgebra::Vector3<f64>,
+    bin: f64,
+    bounds: &CellBounds,
+    out: &mut [u32],
+) {
+    let dh = bin - centre.z;
+    let n = out.len();
+    let (rx, ry, rz, inv) = (&rays.x[..n], &rays.y[..n], &rays.z[..n], &rays.inv_z[..n]);
+    for p in 0..n {
+        let t = dh * inv[p];
+        let valid = (t > 0.0) & (t < f64::INFINITY);
+        let x = centre.x + rx[p] * t;
+        let y = centre.y + ry[p] * t;
+        let z = centre.z + rz[p] * t;
+        out[p] = bounds.cell(x, y, z, valid);
+    }
+}
+
+/// One depth bin (`d > 0`) over every pixel: `C + d·ray`.
+fn depth_bin_cells(
+    rays: &RaysSoa,
+    centre: nalgebra::Vector3<f64>,
+    d: f64,
+    bounds: &CellBounds,
+    out: &mut [u32],
+) {
+    let n = out.len();
+    let (rx, ry, rz) = (&rays.x[..n], &rays.y[..n], &rays.z[..n]);
+    for p in 0..n {
+        let x = centre.x + rx[p] * d;
+        let y = centre.y + ry[p] * d;
+        let z = centre.z + rz[p] * d;
+        out[p] = bounds.cell(x, y, z, true);
+    }
 }
 
 /// Builds the lift table of one lift (height or depth) for a fixed camera, frustum and grid.
