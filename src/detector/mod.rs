@@ -106,7 +106,7 @@ pub struct Detector {
     model: BevHeight,
     device: Device,
     class_names: Vec<String>,
-    pools: Mutex<Vec<(u64, Arc<PoolIndex>)>>,
+    pools: Mutex<Vec<(u64, Arc<Vec<PoolIndex>>)>>,
 }
 
 impl std::fmt::Debug for Detector {
@@ -207,13 +207,19 @@ impl Detector {
     ///
     /// # Errors
     /// [`DetectorError::GeometryMismatch`] if the geometry belongs to another configuration.
-    pub fn prepare(&self, geometry: &Geometry) -> Result<Arc<PoolIndex>, DetectorError> {
+    pub fn prepare(&self, geometry: &Geometry) -> Result<Arc<Vec<PoolIndex>>, DetectorError> {
         self.check_geometry(geometry)?;
         let mut cache = self.pools.lock().unwrap_or_else(|p| p.into_inner());
         if let Some((_, pool)) = cache.iter().find(|(id, _)| *id == geometry.id) {
             return Ok(pool.clone());
         }
-        let pool = Arc::new(PoolIndex::new(&geometry.tables[0], &self.device));
+        let pool = Arc::new(
+            geometry
+                .tables
+                .iter()
+                .map(|t| PoolIndex::new(t, &self.device))
+                .collect::<Vec<_>>(),
+        );
         if cache.len() >= POOL_CACHE {
             cache.remove(0);
         }
@@ -224,7 +230,7 @@ impl Detector {
     fn check_geometry(&self, geometry: &Geometry) -> Result<(), DetectorError> {
         let want = self.config.geometry_config();
         let got = &geometry.config;
-        if *got != want || geometry.tables.is_empty() {
+        if *got != want || geometry.tables.len() != want.lifts.len() {
             return Err(DetectorError::GeometryMismatch {
                 geo_w: got.input_width,
                 geo_h: got.input_height,
@@ -282,7 +288,7 @@ impl Detector {
             &self.device,
         );
         let t_pre = Instant::now();
-        let out = self.model.forward(img, mlp, &pool);
+        let out = self.model.forward_lifts(img, mlp, &pool);
         let maps = task_maps(&out.tasks, 0);
         let t_net = Instant::now();
         let boxes = decode::decode(&maps, &self.config.decode)

@@ -193,13 +193,12 @@ fn check_frustum(
     shape: &[usize],
     values: &[f32],
 ) -> Result<(), PackageError> {
-    let bins = BinSpec::Height {
-        min: config.bins.min_m,
-        max: config.bins.max_m,
-        count: config.bins.count,
-        alpha: config.bins.alpha,
-    }
-    .values();
+    // `backbone.frustum` is the height frustum, or the depth one for BEVDepth.
+    let spec: BinSpec = match (config.model_type, &config.depth_bins) {
+        (crate::model::config::ModelType::Bevdepth, Some(d)) => d.spec(),
+        _ => config.height_spec(),
+    };
+    let bins = spec.values();
     let (fh, fw) = config.feature_size();
     let expected_shape = [bins.len(), fh, fw, 4];
     let mismatch = |found: String, expected: String| PackageError::FrustumMismatch {

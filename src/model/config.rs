@@ -26,6 +26,9 @@ pub enum ConfigError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
+    /// Which member of the family (BEVHeight, BEVDepth, BEVHeight++); default BEVHeight.
+    #[serde(default)]
+    pub model_type: ModelType,
     /// Network input size and normalisation.
     pub input: InputConfig,
     /// Image backbone (mmdet ResNet).
@@ -46,6 +49,49 @@ pub struct ModelConfig {
     pub head: CenterHeadConfig,
     /// Box decoding (CenterPointBBoxCoder + circle NMS test config).
     pub decode: DecodeConfig,
+    /// Depth bins (`d_bound` of BEVDepth / BEVHeight++); required by those model types.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_bins: Option<DepthBinsConfig>,
+    /// DHFusion (BEVHeight++ only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fusion: Option<super::dh_fusion::DhFusionConfig>,
+}
+
+/// The three model types of the official BEVHeight++ code (`model_type` 1, 0, 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelType {
+    /// Height bins, height lift (official `model_type = 1`).
+    #[default]
+    Bevheight,
+    /// Depth bins, depth lift (official `model_type = 0`); `bins` is unused.
+    Bevdepth,
+    /// Both: one net emitting `[depth | height | context]`, the height distribution appended to
+    /// the context, two lifts and pools, DHFusion (official `model_type = 2`).
+    BevheightPlus,
+}
+
+/// Depth bins `d_i = min + step·i` while `d_i < max` (`torch.arange(min, max, step)`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepthBinsConfig {
+    /// First depth, metres.
+    pub min_m: f64,
+    /// Upper bound (excluded), metres.
+    pub max_m: f64,
+    /// Spacing, metres.
+    pub step_m: f64,
+}
+
+impl DepthBinsConfig {
+    /// The bins as a geometry [`crate::geometry::BinSpec`].
+    pub fn spec(&self) -> crate::geometry::BinSpec {
+        crate::geometry::BinSpec::Depth {
+            min: self.min_m,
+            max: self.max_m,
+            step: self.step_m,
+        }
+    }
 }
 
 /// Network input: size fed to the network, source image size and normalisation.
@@ -378,7 +424,7 @@ pub struct DecodeConfig {
 }
 
 /// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
-pub const PRESETS: [(&str, &str); 3] = [
+pub const PRESETS: [(&str, &str); 7] = [
     (
         "bevheight_golden_small",
         include_str!("../../config/models/bevheight_golden_small.yaml"),
@@ -390,6 +436,22 @@ pub const PRESETS: [(&str, &str); 3] = [
     (
         "bevheight_r101_dair_102_256x256",
         include_str!("../../config/models/bevheight_r101_dair_102_256x256.yaml"),
+    ),
+    (
+        "bevheight_plus_r101_dair_102_256x256",
+        include_str!("../../config/models/bevheight_plus_r101_dair_102_256x256.yaml"),
+    ),
+    (
+        "bevdepth_r101_dair_102_256x256",
+        include_str!("../../config/models/bevdepth_r101_dair_102_256x256.yaml"),
+    ),
+    (
+        "bevheight_plus_small",
+        include_str!("../../config/models/bevheight_plus_small.yaml"),
+    ),
+    (
+        "bevdepth_small",
+        include_str!("../../config/models/bevdepth_small.yaml"),
     ),
 ];
 
@@ -470,10 +532,39 @@ impl ModelConfig {
         if self.img_neck.total_out() != self.height_net.in_channels {
             return bad("height_net.in_channels ≠ img_neck output".into());
         }
-        if self.bev_backbone.in_channels != self.height_net.context_channels {
-            return bad("bev_backbone.in_channels ≠ context channels".into());
+        match (self.model_type, &self.depth_bins, &self.fusion) {
+            (ModelType::Bevheight, _, None) => {}
+            (ModelType::Bevdepth, Some(d), None) if !d.spec().is_empty() => {}
+            (ModelType::BevheightPlus, Some(d), Some(f)) if !d.spec().is_empty() => {
+                if f.channels != self.lifted_channels() || f.heads == 0 || f.channels % f.heads != 0
+                {
+                    return bad(format!(
+                        "fusion.channels {} must equal context + height bins {} and divide by fusion.heads",
+                        f.channels,
+                        self.lifted_channels()
+                    ));
+                }
+            }
+            (t, _, _) => {
+                return bad(format!(
+                    "model_type {t:?} needs: bevheight → no depth_bins use and no fusion; bevdepth → \
+                     depth_bins (non-empty); bevheight_plus → depth_bins and fusion"
+                ));
+            }
         }
-        let mut bev_in = vec![self.height_net.context_channels];
+        if self.bev_backbone.in_channels != self.lifted_channels() {
+            return bad(format!(
+                "bev_backbone.in_channels {} ≠ lifted channels {} (context{})",
+                self.bev_backbone.in_channels,
+                self.lifted_channels(),
+                if self.model_type == ModelType::BevheightPlus {
+                    " + height bins"
+                } else {
+                    ""
+                }
+            ));
+        }
+        let mut bev_in = vec![self.lifted_channels()];
         let ch = self.bev_backbone.stage_channels();
         bev_in.extend(self.bev_backbone.out_indices.iter().map(|&i| ch[i]));
         if bev_in != self.bev_neck.in_channels {
@@ -511,17 +602,54 @@ impl ModelConfig {
             input_width: self.input.width as u32,
             input_height: self.input.height as u32,
             stride: self.input.downsample_factor as u32,
-            lifts: vec![crate::geometry::BinSpec::Height {
-                min: self.bins.min_m,
-                max: self.bins.max_m,
-                count: self.bins.count,
-                alpha: self.bins.alpha,
-            }],
+            lifts: self.lifts(),
             grid: crate::geometry::BevGrid {
                 x: axis(&self.grid.x),
                 y: axis(&self.grid.y),
                 z: axis(&self.grid.z),
             },
+        }
+    }
+
+    /// The height bins as a geometry [`crate::geometry::BinSpec`].
+    pub fn height_spec(&self) -> crate::geometry::BinSpec {
+        crate::geometry::BinSpec::Height {
+            min: self.bins.min_m,
+            max: self.bins.max_m,
+            count: self.bins.count,
+            alpha: self.bins.alpha,
+        }
+    }
+
+    /// The lifts in output-channel order: `[height]`, `[depth]` or `[depth, height]`.
+    ///
+    /// # Panics
+    /// If a depth model has no `depth_bins` (rejected by [`validate`](Self::validate)).
+    pub fn lifts(&self) -> Vec<crate::geometry::BinSpec> {
+        let depth = || {
+            self.depth_bins
+                .as_ref()
+                .expect("invariant: validated depth models have depth_bins")
+                .spec()
+        };
+        match self.model_type {
+            ModelType::Bevheight => vec![self.height_spec()],
+            ModelType::Bevdepth => vec![depth()],
+            ModelType::BevheightPlus => vec![depth(), self.height_spec()],
+        }
+    }
+
+    /// Bin counts of [`lifts`](Self::lifts), in the same order.
+    pub fn lift_bins(&self) -> Vec<usize> {
+        self.lifts().iter().map(|b| b.len()).collect()
+    }
+
+    /// Channels of the lifted image features: the context, plus the height distribution for
+    /// BEVHeight++ (image-view fusion).
+    pub fn lifted_channels(&self) -> usize {
+        match self.model_type {
+            ModelType::BevheightPlus => self.height_net.context_channels + self.bins.count,
+            _ => self.height_net.context_channels,
         }
     }
 
@@ -678,7 +806,10 @@ mod official {
             ));
         }
         let head_in = usize_at(v, "head_conf.in_channels")?;
-        let cfg = ModelConfig {
+        let mut cfg = ModelConfig {
+            model_type: ModelType::Bevheight,
+            depth_bins: None,
+            fusion: None,
             input: InputConfig {
                 height,
                 width,
@@ -743,6 +874,56 @@ mod official {
                 post_max_size: usize_at(v, "head_conf.test_cfg.post_max_size")?,
             },
         };
+        // [BHP] configs carry `model_type` (0 BEVDepth, 1 BEVHeight, 2 BEVHeight++), and then
+        // `d_bound` is the depth range and `h_bound` the (uniform) height bins.
+        let model_type = get(v, "backbone_conf.model_type")
+            .or_else(|_| get(v, "model_type"))
+            .ok()
+            .and_then(Value::as_u64);
+        if let Some(t) = model_type {
+            cfg.model_type = match t {
+                0 => ModelType::Bevdepth,
+                1 => ModelType::Bevheight,
+                2 => ModelType::BevheightPlus,
+                other => {
+                    return Err(ConfigError::Official(format!(
+                        "model_type {other}: expected 0 (BEVDepth), 1 (BEVHeight) or 2 (BEVHeight++)"
+                    )));
+                }
+            };
+            if t != 1 {
+                cfg.depth_bins = Some(DepthBinsConfig {
+                    min_m: d_bound[0],
+                    max_m: d_bound[1],
+                    step_m: d_bound[2],
+                });
+                if let Ok(h) = arr3(v, "backbone_conf.h_bound") {
+                    cfg.bins = HeightBinsConfig {
+                        min_m: h[0],
+                        max_m: h[1],
+                        count: h[2] as usize,
+                        alpha: 1.0,
+                    };
+                }
+            } else if let Ok(h) = arr3(v, "backbone_conf.h_bound") {
+                cfg.bins = HeightBinsConfig {
+                    min_m: h[0],
+                    max_m: h[1],
+                    count: h[2] as usize,
+                    alpha: 1.0,
+                };
+            }
+            if t == 2 {
+                cfg.fusion = Some(crate::model::dh_fusion::DhFusionConfig {
+                    channels: cfg.lifted_channels(),
+                    heads: 8,
+                    points: 4,
+                    layers: 3,
+                    ffn_channels: 256,
+                    query: crate::model::dh_fusion::FusionQuery::Roadside,
+                });
+            }
+        }
         cfg.validate()?;
         Ok(cfg)
     }

@@ -27,6 +27,7 @@
 pub mod bev_head;
 pub mod config;
 pub mod decode;
+pub mod dh_fusion;
 pub mod height_net;
 pub mod layers;
 pub mod pooling;
@@ -53,8 +54,10 @@ pub struct LssBackbone {
     pub img_backbone: ResNet,
     /// Image SECONDFPN.
     pub img_neck: SecondFpn,
-    /// Height network.
+    /// Height network (for BEVDepth and BEVHeight++ it also emits the depth logits).
     pub height_net: HeightNet,
+    /// BEVHeight++ depth/height BEV fusion (official `backbone.dh_fusion`).
+    pub dh_fusion: Option<dh_fusion::DhFusion>,
 }
 
 /// The whole BEVHeight network.
@@ -64,6 +67,9 @@ pub struct BevHeight {
     pub backbone: LssBackbone,
     /// BEV → head maps.
     pub head: BevHead,
+    /// BEVHeight++ (two lifts, image-view concat, DHFusion); otherwise one lift.
+    fused: bool,
+    lift_bins: Vec<usize>,
 }
 
 /// Every tensor of one forward pass.
@@ -73,9 +79,14 @@ pub struct ForwardOutput {
     pub img_feats: Tensor<4>,
     /// HeightNet intermediates and outputs.
     pub height_net: HeightNetOutput,
-    /// Softmax over bins `[batch, D, fH, fW]`.
+    /// Softmax over the bins of the model's main lift `[batch, D, fH, fW]`: the height bins
+    /// (BEVHeight, BEVHeight++) or the depth bins (BEVDepth).
     pub height_prob: Tensor<4>,
-    /// Pooled BEV features `[batch, C, ny, nx]`.
+    /// BEVHeight++ only: softmax over the depth bins `[batch, D_depth, fH, fW]`.
+    pub depth_prob: Option<Tensor<4>>,
+    /// BEVHeight++ only: the depth and height BEVs before fusion, `[batch, C, ny, nx]` each.
+    pub bev_lifts: Vec<Tensor<4>>,
+    /// BEV features into the head `[batch, C, ny, nx]` (pooled; fused for BEVHeight++).
     pub bev_feat: Tensor<4>,
     /// Raw head maps per task.
     pub tasks: Vec<TaskOutput>,
@@ -88,9 +99,15 @@ impl BevHeight {
             backbone: LssBackbone {
                 img_backbone: ResNet::new(&cfg.img_backbone, device),
                 img_neck: SecondFpn::new(&cfg.img_neck, device),
-                height_net: HeightNet::new(&cfg.height_net, cfg.bins.count, device),
+                height_net: HeightNet::new(&cfg.height_net, cfg.lift_bins().iter().sum(), device),
+                dh_fusion: cfg
+                    .fusion
+                    .as_ref()
+                    .map(|f| dh_fusion::DhFusion::new(f, device)),
             },
             head: BevHead::new(cfg, device),
+            fused: cfg.model_type == config::ModelType::BevheightPlus,
+            lift_bins: cfg.lift_bins(),
         }
     }
 
@@ -113,18 +130,55 @@ impl BevHeight {
     /// - `mlp_input`: `[batch, 27]` raw camera-aware MLP input
     /// - output: see [`ForwardOutput`]
     pub fn forward(&self, img: Tensor<4>, mlp_input: Tensor<2>, pool: &PoolIndex) -> ForwardOutput {
+        self.forward_lifts(img, mlp_input, std::slice::from_ref(pool))
+    }
+
+    /// Full forward pass with one pooling index per lift, in the order of
+    /// [`ModelConfig::lifts`] (`[depth, height]` for BEVHeight++).
+    ///
+    /// # Panics
+    /// If `pools` holds fewer indices than the model has lifts.
+    pub fn forward_lifts(
+        &self,
+        img: Tensor<4>,
+        mlp_input: Tensor<2>,
+        pools: &[PoolIndex],
+    ) -> ForwardOutput {
         let img_feats = self.image_features(img);
         let height_net = self
             .backbone
             .height_net
             .forward(img_feats.clone(), mlp_input);
-        let height_prob = softmax(height_net.height_logits.clone(), 1);
-        let bev_feat = voxel_pool(height_prob.clone(), height_net.context.clone(), pool);
+        let logits = height_net.height_logits.clone();
+        let (height_prob, depth_prob, bev_lifts, bev_feat) = if !self.fused {
+            let prob = softmax(logits, 1);
+            let bev = voxel_pool(prob.clone(), height_net.context.clone(), &pools[0]);
+            (prob, None, Vec::new(), bev)
+        } else {
+            {
+                let (nd, nh) = (self.lift_bins[0], self.lift_bins[1]);
+                let depth = softmax(logits.clone().narrow(1, 0, nd), 1);
+                let height = softmax(logits.narrow(1, nd, nh), 1);
+                // Image-view fusion: the height distribution appended to the context.
+                let feat = Tensor::cat(vec![height_net.context.clone(), height.clone()], 1);
+                let bev_d = voxel_pool(depth.clone(), feat.clone(), &pools[0]);
+                let bev_h = voxel_pool(height.clone(), feat, &pools[1]);
+                let fused = self
+                    .backbone
+                    .dh_fusion
+                    .as_ref()
+                    .expect("invariant: BEVHeight++ has a fusion module")
+                    .forward(bev_d.clone(), bev_h.clone());
+                (height, Some(depth), vec![bev_d, bev_h], fused)
+            }
+        };
         let tasks = self.head.forward(bev_feat.clone());
         ForwardOutput {
             img_feats,
             height_net,
             height_prob,
+            depth_prob,
+            bev_lifts,
             bev_feat,
             tasks,
         }

@@ -130,7 +130,22 @@ pub struct LoadReport {
 pub fn official_remaps(cfg: &ModelConfig) -> Vec<(String, String)> {
     let aspp = cfg.height_net.num_blocks;
     let dcn = aspp + 1;
+    let final_conv = dcn + 1;
     [
+        // Upstream BEVDepth checkpoints ([BD]): `depth_net.*` is the same net under other
+        // names, with the final 1×1 conv as `depth_conv.{final}` (`depth_conv.5`).
+        (
+            format!(r"^backbone\.depth_net\.depth_conv\.{final_conv}\."),
+            "backbone.height_net.height_layer.".to_string(),
+        ),
+        (
+            r"^backbone\.depth_net\.depth_(mlp|se|conv)\.".into(),
+            "backbone.height_net.height_${1}.".into(),
+        ),
+        (
+            r"^backbone\.depth_net\.".into(),
+            "backbone.height_net.".into(),
+        ),
         // nn.Sequential children of mmdet ResLayer downsample / SECONDFPN deblocks / reduce conv.
         (
             r"\.downsample\.0\.".to_string(),
@@ -550,5 +565,104 @@ mod tests {
             "bevheight_r101_dair_102_256x256.yaml",
             "keys_bevheight_r101_dair_102_256x256.txt",
         );
+    }
+
+    /// The module tree of a preset as official names and shapes.
+    fn official_tree(preset: &str) -> BTreeMap<String, Vec<usize>> {
+        let cfg = ModelConfig::preset(preset).expect("shipped preset");
+        BevHeight::new(&cfg, &burn::tensor::Device::flex())
+            .collect(
+                None,
+                Some(Box::new(burn::store::BurnToPyTorchAdapter)),
+                true,
+            )
+            .into_iter()
+            .map(|t| (t.name.clone(), t.shape.as_slice().to_vec()))
+            .collect()
+    }
+
+    /// BEVHeight++ (spec §3.3): the BEVHeight R101 keys plus 16 DHFusion tensors per layer,
+    /// `height_layer` with 202 + 80 outputs and the BEV trunk widths doubled.
+    #[test]
+    fn bevheight_plus_tree_is_bevheight_plus_dh_fusion() {
+        let plus = official_tree("bevheight_plus_r101_dair_102_256x256");
+        let base = official_tree("bevheight_r101_dair_102_256x256");
+        let fusion: BTreeMap<_, _> = plus
+            .iter()
+            .filter(|(k, _)| k.starts_with("backbone.dh_fusion."))
+            .collect();
+        assert_eq!(fusion.len(), 3 * 16);
+        for l in 0..3 {
+            let p = |s: &str| format!("backbone.dh_fusion.fusion_layers.{l}.{s}");
+            for (key, shape) in [
+                ("cross_attn.sampling_offsets.weight", vec![128, 320]),
+                ("cross_attn.sampling_offsets.bias", vec![128]),
+                ("cross_attn.attention_weights.weight", vec![64, 320]),
+                ("cross_attn.attention_weights.bias", vec![64]),
+                ("cross_attn.value_proj.weight", vec![160, 160]),
+                ("cross_attn.output_proj.weight", vec![160, 160]),
+                ("cross_attn.norm.weight", vec![160]),
+                ("cross_attn.norm.bias", vec![160]),
+                ("linear1.weight", vec![256, 160]),
+                ("linear2.weight", vec![160, 256]),
+                ("norm.weight", vec![160]),
+            ] {
+                assert_eq!(plus.get(&p(key)), Some(&shape), "{}", p(key));
+            }
+        }
+        assert_eq!(
+            plus["backbone.height_net.height_layer.weight"],
+            vec![282, 512, 1, 1]
+        );
+        assert_eq!(plus["head.trunk.conv1.weight"], vec![320, 160, 7, 7]);
+        assert_eq!(
+            plus["head.trunk.layer3.0.downsample.conv.weight"],
+            vec![1280, 640, 1, 1]
+        );
+        let names = |t: &BTreeMap<String, Vec<usize>>| -> Vec<String> {
+            t.keys()
+                .filter(|k| !k.starts_with("backbone.dh_fusion."))
+                .cloned()
+                .collect()
+        };
+        assert_eq!(names(&plus), names(&base));
+        // BEVDepth: the BEVHeight tree, 202 depth logits, no fusion.
+        let depth = official_tree("bevdepth_r101_dair_102_256x256");
+        assert_eq!(names(&depth), names(&base));
+        assert_eq!(depth.len(), base.len());
+        assert_eq!(
+            depth["backbone.height_net.height_layer.weight"],
+            vec![202, 512, 1, 1]
+        );
+    }
+
+    #[test]
+    fn upstream_bevdepth_keys_map_onto_the_shared_net() {
+        let cfg = ModelConfig::preset("bevdepth_small").expect("preset");
+        let keys: Vec<String> = [
+            "model.backbone.depth_net.depth_conv.5.weight",
+            "model.backbone.depth_net.depth_conv.4.conv_offset.bias",
+            "model.backbone.depth_net.depth_conv.3.aspp1.bn.weight",
+            "model.backbone.depth_net.depth_conv.1.conv2.weight",
+            "model.backbone.depth_net.depth_mlp.fc1.weight",
+            "model.backbone.depth_net.reduce_conv.0.weight",
+            "model.backbone.depth_net.context_conv.bias",
+        ]
+        .map(String::from)
+        .to_vec();
+        let got: Vec<String> = remapped_names(&remapper(&cfg, true), &keys)
+            .into_keys()
+            .collect();
+        let mut want = vec![
+            "backbone.height_net.height_layer.weight",
+            "backbone.height_net.dcn.conv_offset.bias",
+            "backbone.height_net.aspp.aspp1.bn.weight",
+            "backbone.height_net.blocks.1.conv2.weight",
+            "backbone.height_net.height_mlp.fc1.weight",
+            "backbone.height_net.reduce_conv.conv.weight",
+            "backbone.height_net.context_conv.bias",
+        ];
+        want.sort();
+        assert_eq!(got, want);
     }
 }

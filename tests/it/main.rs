@@ -14,6 +14,7 @@ mod geometry_golden;
 mod geometry_random;
 mod live_calibration;
 mod malformed_inputs;
+mod model_family;
 mod model_parity;
 mod py;
 mod support;
