@@ -139,6 +139,22 @@ impl ResNetConfig {
             .collect()
     }
 
+    /// Spatial stride of stage `i`'s output relative to the input: 2 (stem conv) · 2 (max-pool,
+    /// if any) · the product of the stage strides up to `i`.
+    pub fn output_stride(&self, i: usize) -> usize {
+        let pool = if self.maxpool { 2 } else { 1 };
+        2 * pool * self.strides.iter().take(i + 1).product::<usize>()
+    }
+
+    /// The largest [`output_stride`](Self::output_stride) over `out_indices` (1 if none).
+    pub fn max_output_stride(&self) -> usize {
+        self.out_indices
+            .iter()
+            .map(|&i| self.output_stride(i))
+            .max()
+            .unwrap_or(1)
+    }
+
     /// The mmdet defaults for a given depth: 3 input channels, base 64, 4 stages, maxpool.
     pub fn mmdet(depth: usize) -> Self {
         Self {
@@ -500,6 +516,22 @@ impl ModelConfig {
         if !h.is_multiple_of(f) || !w.is_multiple_of(f) {
             return bad("input size not divisible by downsample_factor".into());
         }
+        // The SECONDFPN levels only align when every stage divides the size exactly.
+        let s = self.img_backbone.max_output_stride();
+        if !h.is_multiple_of(s) || !w.is_multiple_of(s) {
+            return bad(format!(
+                "input {h}x{w} (input.height x input.width): both must be multiples of {s}, \
+                 the image backbone's deepest output stride, so the img_neck levels align"
+            ));
+        }
+        let s = self.bev_backbone.max_output_stride();
+        let (ny, nx) = (self.grid.ny(), self.grid.nx());
+        if !ny.is_multiple_of(s) || !nx.is_multiple_of(s) {
+            return bad(format!(
+                "BEV grid {ny}x{nx} (grid.y, grid.x): both must be multiples of {s}, the BEV \
+                 trunk's deepest output stride, so the bev_neck levels align"
+            ));
+        }
         Ok(())
     }
 
@@ -811,6 +843,27 @@ mod tests {
     fn geometry_config_of_r50_is_the_official_dair_geometry() {
         let geo = ModelConfig::r50_dair_v2x_102().geometry_config();
         assert_eq!(geo, crate::geometry::GeometryConfig::dair_r50_102());
+    }
+
+    #[test]
+    fn validate_rejects_sizes_the_necks_cannot_align() {
+        let mut cfg = ModelConfig::from_yaml(R50_PRESET).expect("preset");
+        assert_eq!(cfg.img_backbone.max_output_stride(), 32);
+        assert_eq!(cfg.bev_backbone.max_output_stride(), 8);
+        cfg.input.height = 432; // divisible by 16 but not 32: layer4 would be 14 rows, not 13.5
+        let err = cfg.validate().expect_err("432 rows").to_string();
+        assert!(
+            err.contains("432x1536") && err.contains("multiples of 32"),
+            "{err}"
+        );
+        cfg.input.height = 448;
+        cfg.validate().expect("448 rows align");
+        cfg.grid.x[1] = 100.0; // 125 columns
+        let err = cfg.validate().expect_err("125 columns").to_string();
+        assert!(
+            err.contains("grid") && err.contains("multiples of 8"),
+            "{err}"
+        );
     }
 
     #[test]

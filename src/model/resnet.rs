@@ -170,6 +170,19 @@ impl ResNet {
         }
     }
 
+    /// The stem: conv1, BN, ReLU and the max-pool (if any); the input of `layer1`.
+    ///
+    /// # Shapes
+    /// - `x`: `[batch, in_channels, h, w]`
+    /// - output: `[batch, stem_width, h / s, w / s]`, `s` = 2, or 4 with the max-pool
+    pub fn stem(&self, x: Tensor<4>) -> Tensor<4> {
+        let x = relu(self.bn1.forward(self.conv1.forward(x)));
+        match &self.maxpool {
+            Some(pool) => pool.forward(x),
+            None => x,
+        }
+    }
+
     /// Runs the stem and the stages and returns the outputs of `out_indices`, in order.
     ///
     /// # Shapes
@@ -177,10 +190,7 @@ impl ResNet {
     /// - output `k`: `[batch, stage_channels[i], h / s_i, w / s_i]` for `i = out_indices[k]`,
     ///   with `s_i` = 2 (stem) · 2 (maxpool, if any) · Π strides[..=i]
     pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
-        let mut x = relu(self.bn1.forward(self.conv1.forward(x)));
-        if let Some(pool) = &self.maxpool {
-            x = pool.forward(x);
-        }
+        let mut x = self.stem(x);
         let mut outs = Vec::with_capacity(self.out_indices.len());
         for (i, stage) in [&self.layer1, &self.layer2, &self.layer3, &self.layer4]
             .into_iter()

@@ -19,6 +19,7 @@ use burn::store::{
 
 use super::BevHeight;
 use super::config::ModelConfig;
+use super::resnet::ResNet;
 
 /// Official key suffix that carries no module weight: BatchNorm step counters.
 pub const IGNORED_SUFFIX: &str = ".num_batches_tracked";
@@ -126,17 +127,26 @@ pub struct LoadReport {
     pub frustum: Option<(Vec<usize>, Vec<f32>)>,
 }
 
-/// Regex remaps from official (prefix-free) keys to module paths, in application order.
-pub fn official_remaps(cfg: &ModelConfig) -> Vec<(String, String)> {
-    let aspp = cfg.height_net.num_blocks;
-    let dcn = aspp + 1;
-    [
-        // nn.Sequential children of mmdet ResLayer downsample / SECONDFPN deblocks / reduce conv.
+/// Regex remaps from mmdet / torchvision ResNet keys to [`ResNet`] paths: the
+/// `downsample` `nn.Sequential(conv, bn)` children `0`, `1` become `conv`, `bn`.
+pub fn resnet_remaps() -> Vec<(String, String)> {
+    vec![
         (
             r"\.downsample\.0\.".to_string(),
             ".downsample.conv.".to_string(),
         ),
         (r"\.downsample\.1\.".into(), ".downsample.bn.".into()),
+    ]
+}
+
+/// Regex remaps from official (prefix-free) keys to module paths, in application order.
+pub fn official_remaps(cfg: &ModelConfig) -> Vec<(String, String)> {
+    let aspp = cfg.height_net.num_blocks;
+    let dcn = aspp + 1;
+    // nn.Sequential children of mmdet ResLayer downsample (both ResNets), then SECONDFPN
+    // deblocks / reduce conv / height_conv / ASPP / separate heads.
+    let mut rules = resnet_remaps();
+    rules.extend([
         (
             r"\.deblocks\.(\d+)\.0\.".into(),
             ".deblocks.${1}.conv.".into(),
@@ -184,8 +194,8 @@ pub fn official_remaps(cfg: &ModelConfig) -> Vec<(String, String)> {
             r"(task_heads\.\d+\.\w+)\.(\d+)\.(weight|bias)$".into(),
             "${1}.final_conv.${3}".into(),
         ),
-    ]
-    .into()
+    ]);
+    rules
 }
 
 fn remapper(cfg: &ModelConfig, strip_model_prefix: bool) -> KeyRemapper {
@@ -243,12 +253,41 @@ pub fn load_safetensors(
     cfg: &ModelConfig,
     path: &Path,
 ) -> Result<LoadReport, WeightsError> {
+    load_safetensors_with(model, remapper(cfg, false), path, &is_ignored)
+}
+
+/// Loads a ResNet state dict saved as safetensors with torchvision / mmdet key names
+/// (`conv1.weight`, `layer1.0.downsample.0.weight`, …, no prefix), as strictly as
+/// [`load_safetensors`]: every tensor of `model` must be supplied with its shape and every file
+/// key consumed (`num_batches_tracked` and `fc.*` excepted: the classifier is not part of the
+/// backbone).
+///
+/// # Errors
+/// As [`load_safetensors`].
+pub fn load_resnet_safetensors(
+    model: &mut ResNet,
+    path: &Path,
+) -> Result<LoadReport, WeightsError> {
+    let remap =
+        KeyRemapper::from_patterns(resnet_remaps()).expect("invariant: remap regexes are valid");
+    // torchvision checkpoints carry the ImageNet classifier `fc`; mmdet drops it too.
+    load_safetensors_with(model, remap, path, &|k| {
+        is_ignored(k) || k.starts_with("fc.")
+    })
+}
+
+/// [`load_safetensors`] for any module with the given key remapper.
+fn load_safetensors_with<M: ModuleSnapshot>(
+    model: &mut M,
+    remap: KeyRemapper,
+    path: &Path,
+    ignore: &dyn Fn(&str) -> bool,
+) -> Result<LoadReport, WeightsError> {
     let store_err = |message: String| WeightsError::Store {
         path: path.display().to_string(),
         message,
     };
     let keys = safetensors_keys(path).map_err(store_err)?;
-    let remap = remapper(cfg, false);
     let names = remapped_names(&remap, &keys);
     let mut store = SafetensorsStore::from_file(path)
         .with_from_adapter(PyTorchToBurnAdapter)
@@ -272,7 +311,7 @@ pub fn load_safetensors(
             .get_all_tensors()
             .map_err(|e| store_err(e.to_string()))?,
     );
-    check(model, path, result, &names, &file_shapes, frustum)
+    check(model, path, result, &names, &file_shapes, frustum, ignore)
 }
 
 /// Loads a Lightning checkpoint (`torch.save({'state_dict': {'model.' + key: tensor}})`), or a
@@ -333,7 +372,15 @@ pub fn load_lightning_ckpt(
             .get_all_tensors()
             .map_err(|e| store_err(e.to_string()))?,
     );
-    check(model, path, result, &names, &file_shapes, frustum)
+    check(
+        model,
+        path,
+        result,
+        &names,
+        &file_shapes,
+        frustum,
+        &is_ignored,
+    )
 }
 
 fn all_shapes(
@@ -345,14 +392,16 @@ fn all_shapes(
         .collect()
 }
 
-/// Turns burn-store's apply report into strict errors.
-fn check(
-    model: &BevHeight,
+/// Turns burn-store's apply report into strict errors; `ignore` says which unused file keys
+/// are expected.
+fn check<M: ModuleSnapshot>(
+    model: &M,
     path: &Path,
     result: burn::store::ApplyResult,
     names: &BTreeMap<String, String>,
     file_shapes: &BTreeMap<String, Vec<usize>>,
     frustum: Option<(Vec<usize>, Vec<f32>)>,
+    ignore: &dyn Fn(&str) -> bool,
 ) -> Result<LoadReport, WeightsError> {
     let official = |p: &str| names.get(p).cloned().unwrap_or_else(|| p.to_string());
     let module_shapes: BTreeMap<String, Vec<usize>> = model
@@ -370,7 +419,7 @@ fn check(
     let mut ignored = Vec::new();
     for p in &result.unused {
         let key = official(p);
-        if is_ignored(&key) {
+        if ignore(&key) {
             ignored.push(key);
         } else {
             problems.push(KeyProblem::Unexpected {

@@ -15,6 +15,7 @@ mod live_calibration;
 mod malformed_inputs;
 mod model_parity;
 mod py;
+mod resnet_bottleneck;
 mod support;
 mod synth;
 mod tf_buffer;
