@@ -5,10 +5,24 @@ use std::time::Instant;
 
 use clap::Subcommand;
 
+use anyhow::{Context, bail};
+use burn::tensor::activation::softmax;
+use burn::tensor::{Device, Distribution, Tensor, TensorData};
+
 use crate::calib::{Calibration, CameraPose, Extrinsics, Intrinsics};
 use crate::geometry::{
-    Axis, BevGrid, BinSpec, Frustum, ImageTransform, LiftCamera, LiftKind, build_table,
+    Axis, BevGrid, BinSpec, Frustum, Geometry, ImageTransform, LiftCamera, LiftKind, build_table,
 };
+use crate::model::config::ModelConfig;
+use crate::model::{BevHeight, PoolIndex, decode, task_maps, voxel_pool};
+
+/// The default cases of `bench model`: the golden's small network, a mid-size R50 and the
+/// official R50 DAIR-V2X-I preset at 864×1536.
+pub const DEFAULT_MODEL_CASES: [&str; 3] = [
+    "bevheight_golden_small",
+    "bevheight_r50_dair_102_128x128@448x768",
+    "bevheight_r50_dair_102_128x128",
+];
 
 /// Benchmark subcommands.
 #[derive(Debug, Subcommand)]
@@ -19,6 +33,22 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 30)]
         iterations: usize,
     },
+    /// Per-stage forward time of the BEVHeight network (random weights, batch 1) on the burn
+    /// flex CPU backend; threads follow `RAYON_NUM_THREADS` (default: all cores).
+    Model {
+        /// Cases, comma-separated or repeated: a shipped preset name (`config/models/*.yaml`)
+        /// or a preset YAML path, with an optional `@HxW` network input size (multiples of 32,
+        /// the image backbone's output stride).
+        #[arg(long = "preset", alias = "presets", value_name = "P[@HxW]", value_delimiter = ',',
+              default_values = DEFAULT_MODEL_CASES)]
+        presets: Vec<String>,
+        /// Timed forward passes per case (after the warm-up).
+        #[arg(long, default_value_t = 5)]
+        iterations: usize,
+        /// Untimed forward passes per case before timing.
+        #[arg(long, default_value_t = 1)]
+        warmup: usize,
+    },
 }
 
 /// Runs a bench subcommand.
@@ -28,7 +58,176 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             bench_geometry(iterations.max(1));
             Ok(ExitCode::SUCCESS)
         }
+        BenchCommand::Model {
+            presets,
+            iterations,
+            warmup,
+        } => {
+            let cases = presets
+                .iter()
+                .map(|p| model_case(p))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            bench_model(&cases, iterations.max(1), warmup);
+            Ok(ExitCode::SUCCESS)
+        }
     }
+}
+
+/// Resolves `P[@HxW]` of `bench model` to a validated configuration and its label.
+///
+/// # Errors
+/// An unknown preset (naming the shipped ones), an unreadable or invalid YAML file, a
+/// malformed `@HxW`, or a size the network cannot take.
+pub fn model_case(spec: &str) -> anyhow::Result<(String, ModelConfig)> {
+    let (name, size) = match spec.split_once('@') {
+        Some((n, s)) => (n, Some(s)),
+        None => (spec, None),
+    };
+    let mut cfg = match ModelConfig::preset(name) {
+        Some(cfg) => cfg,
+        None if std::path::Path::new(name).is_file() => {
+            let text = std::fs::read_to_string(name).with_context(|| format!("reading {name}"))?;
+            ModelConfig::from_yaml(&text).with_context(|| format!("preset file {name}"))?
+        }
+        None => {
+            let known: Vec<&str> = crate::model::config::PRESETS.iter().map(|p| p.0).collect();
+            bail!(
+                "--preset {name}: not a shipped preset ({}) nor a YAML file",
+                known.join(", ")
+            )
+        }
+    };
+    if let Some(size) = size {
+        let parsed = size
+            .split_once('x')
+            .and_then(|(h, w)| Some((h.parse::<usize>().ok()?, w.parse::<usize>().ok()?)));
+        let Some((h, w)) = parsed else {
+            bail!("--preset {spec}: the size after `@` must be HxW in pixels, e.g. @448x768");
+        };
+        cfg.input.height = h;
+        cfg.input.width = w;
+        cfg.validate()
+            .with_context(|| format!("--preset {spec}: input size {h}x{w}"))?;
+    }
+    let label = format!(
+        "{name} {}x{} R{} BEV {}x{}",
+        cfg.input.height,
+        cfg.input.width,
+        cfg.img_backbone.depth,
+        cfg.grid.ny(),
+        cfg.grid.nx()
+    );
+    Ok((label, cfg))
+}
+
+/// Forces the backend to finish `t` by reading its sum to the host.
+fn sync(t: &Tensor<4>) -> f32 {
+    t.clone().sum().into_scalar::<f32>()
+}
+
+/// Stage names of `bench model` (and of `scripts/bench_torch.py`), in order.
+pub const MODEL_STAGES: [&str; 7] = [
+    "backbone",
+    "neck",
+    "height net",
+    "lift+pool",
+    "BEV trunk+head",
+    "decode",
+    "total",
+];
+
+/// One timed forward pass, stage by stage; returns milliseconds per [`MODEL_STAGES`] entry.
+fn timed_forward(
+    model: &BevHeight,
+    cfg: &ModelConfig,
+    img: &Tensor<4>,
+    mlp: &Tensor<2>,
+    pool: &PoolIndex,
+) -> [f64; 7] {
+    let mut ms = [0.0; 7];
+    let start = Instant::now();
+    let mut lap = Instant::now();
+    let mut mark = |i: usize, lap: &mut Instant| {
+        ms[i] = lap.elapsed().as_secs_f64() * 1e3;
+        *lap = Instant::now();
+    };
+    let feats = model.backbone.img_backbone.forward(img.clone());
+    feats.iter().for_each(|f| {
+        std::hint::black_box(sync(f));
+    });
+    mark(0, &mut lap);
+    let img_feats = model.backbone.img_neck.forward(&feats);
+    std::hint::black_box(sync(&img_feats));
+    mark(1, &mut lap);
+    let hn = model.backbone.height_net.forward(img_feats, mlp.clone());
+    std::hint::black_box(sync(&hn.height_logits) + sync(&hn.context));
+    mark(2, &mut lap);
+    let prob = softmax(hn.height_logits, 1);
+    let bev = voxel_pool(prob, hn.context, pool);
+    std::hint::black_box(sync(&bev));
+    mark(3, &mut lap);
+    let tasks = model.head.forward(bev);
+    tasks.iter().for_each(|t| {
+        t.named().iter().for_each(|(_, m)| {
+            std::hint::black_box(sync(m));
+        })
+    });
+    mark(4, &mut lap);
+    let boxes = decode::decode(&task_maps(&tasks, 0), &cfg.decode);
+    std::hint::black_box(boxes);
+    mark(5, &mut lap);
+    ms[6] = start.elapsed().as_secs_f64() * 1e3;
+    ms
+}
+
+fn bench_model(cases: &[(String, ModelConfig)], iterations: usize, warmup: usize) {
+    let device = Device::flex();
+    let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| {
+        std::thread::available_parallelism()
+            .map(|n| format!("{n} (all cores)"))
+            .unwrap_or_else(|_| "?".into())
+    });
+    println!("bench model: BEVHeight forward, burn flex CPU backend, batch 1, random weights");
+    println!("threads: {threads}; {warmup} warm-up + {iterations} timed runs per case; median ms");
+    println!("each stage ends by reading a scalar of its outputs to the host\n");
+    let calib = roadside_calibration();
+    print!("| case |");
+    MODEL_STAGES.iter().for_each(|s| print!(" {s} |"));
+    println!();
+    println!("|---|{}", "---:|".repeat(MODEL_STAGES.len()));
+    let mut notes = Vec::new();
+    for (label, cfg) in cases {
+        let model = BevHeight::new(cfg, &device);
+        let geo = Geometry::build(&calib, &cfg.geometry_config(), 0)
+            .expect("invariant: validated preset has a valid lift geometry");
+        let pool = PoolIndex::new(&geo.tables[0], &device);
+        let mlp: Tensor<2> =
+            Tensor::from_data(TensorData::new(geo.mlp_input.to_vec(), [1, 27]), &device);
+        let img: Tensor<4> = Tensor::random(
+            [1, 3, cfg.input.height, cfg.input.width],
+            Distribution::Normal(0.0, 1.0),
+            &device,
+        );
+        for _ in 0..warmup {
+            timed_forward(&model, cfg, &img, &mlp, &pool);
+        }
+        let runs: Vec<[f64; 7]> = (0..iterations)
+            .map(|_| timed_forward(&model, cfg, &img, &mlp, &pool))
+            .collect();
+        print!("| {label} |");
+        for i in 0..MODEL_STAGES.len() {
+            let (median, _, _) = percentiles(runs.iter().map(|r| r[i]).collect());
+            print!(" {median:.1} |");
+        }
+        println!();
+        notes.push(format!(
+            "{label}: {} kept lift points in {} (cell, pixel) pairs; lift table + pool index \
+             built once per calibration, untimed above",
+            pool.num_points, pool.num_pairs
+        ));
+    }
+    println!();
+    notes.iter().for_each(|n| println!("{n}"));
 }
 
 /// Median, 10th and 90th percentile of a set of durations in milliseconds.
@@ -134,5 +333,36 @@ fn bench_geometry(iterations: usize) {
             "| {name} | {points} | {kept} | {median:.2} | {p10:.2} | {p90:.2} | {target:.0} | {:.2} |",
             median / target
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn model_case_resolves_sizes_and_names_bad_input() {
+        let (label, cfg) = model_case("bevheight_r50_dair_102_128x128@448x768").expect("mid case");
+        assert_eq!((cfg.input.height, cfg.input.width), (448, 768));
+        assert!(label.contains("448x768 R50 BEV 128x128"), "{label}");
+        let (_, full) = model_case("bevheight_r50_dair_102_128x128").expect("full case");
+        assert_eq!((full.input.height, full.input.width), (864, 1536));
+        for case in DEFAULT_MODEL_CASES {
+            model_case(case).unwrap_or_else(|e| panic!("{case}: {e:#}"));
+        }
+        let err = format!(
+            "{:#}",
+            model_case("bevheight_r50_dair_102_128x128@432x768").unwrap_err()
+        );
+        assert!(
+            err.contains("432x768") && err.contains("multiples of 32"),
+            "{err}"
+        );
+        let err = model_case("bevheight_golden_small@288by512")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("HxW"), "{err}");
+        let err = model_case("no_such_preset").unwrap_err().to_string();
+        assert!(err.contains("bevheight_golden_small"), "{err}");
     }
 }
