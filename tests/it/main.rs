@@ -18,6 +18,7 @@ mod malformed_inputs;
 mod model_family;
 mod model_parity;
 mod py;
+mod resnet_bottleneck;
 mod support;
 mod synth;
 mod tf_buffer;
