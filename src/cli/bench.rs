@@ -19,6 +19,22 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 30)]
         iterations: usize,
     },
+    /// Bag read throughput (MB/s, messages/s) for MCAP and sqlite3, with the rosbags Python
+    /// reader timed on the same bags (scripts/bench_rosbags_read.py).
+    Bag {
+        /// Payload size of the generated bags, MB (1000 for the 1 GB run).
+        #[arg(long, default_value_t = 64)]
+        size_mb: u64,
+        /// Timed reads per reader (median reported).
+        #[arg(long, default_value_t = 3)]
+        repetitions: usize,
+        /// Where to write the bags (default: a temporary folder).
+        #[arg(long)]
+        dir: Option<std::path::PathBuf>,
+        /// Keep the generated bags.
+        #[arg(long)]
+        keep: bool,
+    },
 }
 
 /// Runs a bench subcommand.
@@ -28,6 +44,12 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             bench_geometry(iterations.max(1));
             Ok(ExitCode::SUCCESS)
         }
+        BenchCommand::Bag {
+            size_mb,
+            repetitions,
+            dir,
+            keep,
+        } => super::bench_bag::run(size_mb, repetitions, dir, keep),
     }
 }
 

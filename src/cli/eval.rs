@@ -29,6 +29,31 @@ pub enum EvalCommand {
     /// A DAIR-V2X-I folder and road-frame detections, converted to KITTI objects as the
     /// official `dair2kitti` / `result2kitti`, then evaluated as `eval kitti`.
     Dair(DairArgs),
+    /// Detection bags (`Detection3DArray` per image) against a bag made by `bevheight
+    /// convert` (its `/ground_truth` topic and side channel), with the DAIR conversion rules.
+    /// Several `--pred` bags (e.g. clean and perturbed replays) are reported side by side.
+    Bag(BagArgs),
+}
+
+/// Arguments of `bevheight eval bag`.
+#[derive(Debug, Args)]
+pub struct BagArgs {
+    /// Ground-truth bag made by `bevheight convert`.
+    #[arg(long)]
+    pub gt: PathBuf,
+    /// Detection bag(s); repeat for a side-by-side comparison (the first is the reference).
+    #[arg(long, required = true)]
+    pub pred: Vec<PathBuf>,
+    /// Detection topic in the prediction bags.
+    #[arg(long, default_value = crate::eval::bag::DETECTIONS_TOPIC)]
+    pub topic: String,
+    /// Classes and where to write the results (with several bags, the JSON holds one entry
+    /// per bag under `runs` and plots go to one sub-folder per bag).
+    #[command(flatten)]
+    pub output: OutputArgs,
+    /// Keep only detections scoring strictly more than this (official: 0.45).
+    #[arg(long, default_value_t = DEFAULT_SCORE_THRESHOLD)]
+    pub score_threshold: f64,
 }
 
 /// Arguments of `bevheight eval dair`.
@@ -84,6 +109,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     match args.command {
         EvalCommand::Kitti(args) => run_kitti(args),
         EvalCommand::Dair(args) => run_dair(args),
+        EvalCommand::Bag(args) => run_bag(args),
     }
 }
 
@@ -122,6 +148,67 @@ fn run_dair(args: DairArgs) -> anyhow::Result<ExitCode> {
         args.output.json.as_deref(),
         args.output.plots.as_deref(),
     )
+}
+
+fn run_bag(args: BagArgs) -> anyhow::Result<ExitCode> {
+    let classes = parse_classes(&args.output.classes)?;
+    anyhow::ensure!(
+        args.score_threshold.is_finite(),
+        "--score-threshold must be a finite number"
+    );
+    let mut runs = Vec::with_capacity(args.pred.len());
+    for pred in &args.pred {
+        let report = crate::eval::bag::evaluate_bags(
+            &args.gt,
+            pred,
+            &args.topic,
+            &classes,
+            args.score_threshold,
+        )?;
+        runs.push((run_label(pred), report));
+    }
+    if let [(_, report)] = runs.as_slice() {
+        return output(
+            report,
+            args.output.json.as_deref(),
+            args.output.plots.as_deref(),
+        );
+    }
+    for (label, report) in &runs {
+        println!("== {label}");
+        println!("{}", report.format_paper_table());
+    }
+    println!("{}", crate::eval::bag::side_by_side(&runs));
+    if let Some(path) = &args.output.json {
+        let json = serde_json::json!({
+            "runs": runs.iter().zip(&args.pred).map(|((label, r), bag)| serde_json::json!({
+                "label": label, "bag": bag, "results": r.to_json(),
+            })).collect::<Vec<_>>(),
+        });
+        let text = serde_json::to_string_pretty(&json).map_err(|source| EvalError::Json {
+            path: path.clone(),
+            source,
+        })?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(dir) = &args.output.plots {
+        for (i, (_, report)) in runs.iter().enumerate() {
+            write_pr_plots(&report.evaluation, &dir.join(format!("run{i}")))?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The label of a detection bag: its replay record's perturbation, else its directory name.
+fn run_label(bag: &std::path::Path) -> String {
+    let name = bag
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| bag.display().to_string());
+    match crate::replay::ReplayRecord::read(bag) {
+        Ok(record) => format!("{name} ({})", record.perturbation),
+        Err(_) => name,
+    }
 }
 
 /// Prints the tables and writes the optional JSON and plots.

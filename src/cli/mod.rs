@@ -5,7 +5,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod bench;
+pub mod bench_bag;
 pub mod calib;
+pub mod convert;
 pub mod eval;
 pub mod synth;
 
@@ -34,7 +36,8 @@ pub enum Command {
     /// Evaluate detections (KITTI / DAIR-V2X-I AP).
     Eval(eval::EvalArgs),
     /// Convert a dataset to a rosbag2.
-    Convert(PendingArgs),
+    #[command(subcommand)]
+    Convert(convert::ConvertCommand),
     /// Generate synthetic roadside scenes.
     Synth(synth::SynthArgs),
     /// Train a model in burn.
@@ -77,7 +80,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Detect(_) => "detect",
         Command::Replay(_) => "replay",
         Command::Eval(args) => return eval::run(args),
-        Command::Convert(_) => "convert",
+        Command::Convert(cmd) => return convert::run(cmd),
         Command::Train(_) => "train",
         Command::Import(_) => "import",
         Command::Bench(cmd) => return bench::run(cmd),

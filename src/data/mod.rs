@@ -1,3 +1,7 @@
-//! Data: dataset readers and the synthetic roadside scene generator.
+//! Data: dataset readers and converters, the ground-truth side channel, boxes on the wire,
+//! and the synthetic roadside scene generator.
 
+pub mod convert;
+pub mod sidecar;
 pub mod synth;
+pub mod wire;

@@ -101,6 +101,31 @@ pub enum EvalError {
     /// A DAIR calibration file is invalid.
     #[error(transparent)]
     Calib(#[from] crate::calib::error::CalibError),
+    /// A bag could not be read.
+    #[error(transparent)]
+    Bag(#[from] crate::bag::BagError),
+    /// A converted bag's ground-truth side channel could not be read.
+    #[error(transparent)]
+    Sidecar(#[from] crate::data::sidecar::SidecarError),
+    /// A bag's messages do not fit the evaluation (unknown stamps, missing objects, …).
+    #[error("{path}: {message}")]
+    BagContent {
+        /// The bag.
+        path: PathBuf,
+        /// What is wrong and how to fix it.
+        message: String,
+    },
+    /// A detection message does not follow the box convention.
+    #[error("{path}: message at {stamp_ns} ns: {source}")]
+    Wire {
+        /// The bag.
+        path: PathBuf,
+        /// The message's header stamp.
+        stamp_ns: i64,
+        /// What is wrong.
+        #[source]
+        source: crate::data::wire::WireError,
+    },
     /// Writing the JSON failed.
     #[error("{path}: {source}")]
     Json {

@@ -2,6 +2,7 @@
 //! evaluator (`evaluators/kitti_utils/eval.py`): AP|R40 and AP|R11 for 2D, BEV and 3D boxes
 //! and AOS, at the strict and loose min-overlap sets.
 //!
+//! - [`bag`]: detection bags against bags made by `bevheight convert`.
 //! - [`dair`]: DAIR-V2X-I labels and road-frame detections converted as the official scripts.
 //! - [`label`]: KITTI label / prediction text files.
 //! - [`frames`]: pairs the prediction folder with the ground-truth folder.
@@ -22,6 +23,7 @@
 
 #![deny(missing_docs)]
 
+pub mod bag;
 pub mod dair;
 pub mod error;
 pub mod frames;

@@ -5,6 +5,7 @@ mod bag_interop;
 mod bag_roundtrip;
 mod calib_files;
 mod cli_calib;
+mod convert_bag;
 mod eval_cli;
 mod eval_dair;
 mod eval_golden;

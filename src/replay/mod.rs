@@ -1,0 +1,14 @@
+//! Offline replay: runs the detector on every image of a bag, deterministically and as fast
+//! as the machine allows, and writes the detections (`vision_msgs/Detection3DArray` on
+//! `/detections`, cube markers on `/markers`) with the original stamps to a new bag.
+//!
+//! - [`perturb`]: the robustness protocol's per-frame roll/pitch perturbations.
+//! - [`record`]: `bevheight_replay.json`, what a replay did (written into the output bag).
+
+#![deny(missing_docs)]
+
+pub mod perturb;
+pub mod record;
+
+pub use perturb::PerturbSpec;
+pub use record::{RECORD_FILE, ReplayFrame, ReplayRecord};
