@@ -4,11 +4,14 @@
 //!
 //! - [`perturb`]: the robustness protocol's per-frame roll/pitch perturbations.
 //! - [`record`]: `bevheight_replay.json`, what a replay did (written into the output bag).
+//! - [`run`]: the replay loop.
 
 #![deny(missing_docs)]
 
 pub mod perturb;
 pub mod record;
+pub mod run;
 
 pub use perturb::PerturbSpec;
 pub use record::{RECORD_FILE, ReplayFrame, ReplayRecord};
+pub use run::{ReplayError, ReplayOptions, replay};

@@ -24,6 +24,10 @@ pub struct ReplayFrame {
     pub generation: u64,
     /// Boxes detected.
     pub boxes: usize,
+    /// Time to build the geometry for this frame, ms (0 when the previous one was reused).
+    pub geometry_ms: f64,
+    /// The detector's own time for this frame ([`crate::detector::StageTimings::total_ms`]), ms.
+    pub detect_ms: f64,
 }
 
 /// The whole record.
@@ -33,10 +37,8 @@ pub struct ReplayRecord {
     pub input: PathBuf,
     /// Image topic read.
     pub image_topic: String,
-    /// Model preset.
-    pub model: PathBuf,
-    /// Weights file, if any.
-    pub weights: Option<PathBuf>,
+    /// Model, weights and backend, in words.
+    pub model: String,
     /// The perturbation protocol ([`super::PerturbSpec::describe`]).
     pub perturbation: String,
     /// Frames, in bag order.

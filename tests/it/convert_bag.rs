@@ -403,3 +403,75 @@ fn eval_bag_equals_eval_dair_on_the_source_folder() {
     assert_eq!(car(0), Some(results[0]));
     assert_eq!(car(1), Some(results[1]));
 }
+
+#[test]
+fn rope3d_folder_converts_with_the_official_frame() {
+    use bevheight::data::convert::rope3d;
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("rope");
+    for sub in ["image_2", "calib", "denorm", "label_2"] {
+        std::fs::create_dir_all(root.join(sub)).unwrap();
+    }
+    let sample = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/calib/rope3d"));
+    for sub in ["calib", "denorm"] {
+        std::fs::copy(
+            sample.join(sub).join("000000.txt"),
+            root.join(sub).join("000007.txt"),
+        )
+        .unwrap();
+    }
+    image::RgbImage::from_pixel(64, 36, image::Rgb([90, 120, 30]))
+        .save(root.join("image_2/000007.jpg"))
+        .unwrap();
+    // Camera frame, bottom centres: a car 30 m ahead, a pedestrian with alpha > π (quirk).
+    std::fs::write(
+        root.join("label_2/000007.txt"),
+        "car 0 1 0.2 100 200 300 260 1.5 1.8 4.4 2.0 6.0 30.0 0.3\n\
+         pedestrian 1 0 3.5 10 20 30 90 1.7 0.6 0.5 -3.0 6.2 20.0 0.0\n",
+    )
+    .unwrap();
+    let ids = rope3d::frame_ids(&root).unwrap();
+    assert_eq!(ids, ["000007"]);
+    let frame = rope3d::read_frame(&root, "000007").unwrap();
+    assert_eq!(frame.calibration.intrinsics.width, 64);
+    // Road frame: origin on the ground below the camera, camera height = d / |n|.
+    let h_cam = frame.calibration.extrinsics.camera_height();
+    let n = [-0.022191561f64, -0.977895835, -0.207911691];
+    let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    assert!((h_cam - 6.1 / norm).abs() < 1e-9, "{h_cam}");
+    // The raw road → camera transform takes each box's bottom centre back to its label.
+    let r = nalgebra::Matrix3::from_row_slice(&frame.raw.rotation);
+    let t = nalgebra::Vector3::from(frame.raw.translation);
+    for (o, loc) in frame
+        .objects
+        .iter()
+        .zip([[2.0, 6.0, 30.0], [-3.0, 6.2, 20.0]])
+    {
+        let bottom =
+            nalgebra::Vector3::new(o.centre[0], o.centre[1], o.centre[2] - o.size[2] / 2.0);
+        let cam = r * bottom + t;
+        for i in 0..3 {
+            assert!((cam[i] - loc[i]).abs() < 1e-9, "{o:?}");
+        }
+    }
+    let car = &frame.objects[0];
+    assert_eq!(car.size, [4.4, 1.8, 1.5]);
+    assert!((car.yaw - (std::f64::consts::FRAC_PI_2 - 0.3)).abs() < 1e-12);
+    // alpha 3.5 > π: ry = alpha − 2π + atan2(x, z).
+    let ry = 3.5 - 2.0 * std::f64::consts::PI + (-3.0f64).atan2(20.0);
+    assert!((frame.objects[1].yaw - (std::f64::consts::FRAC_PI_2 - ry)).abs() < 1e-12);
+    let out = dir.path().join("bag");
+    let summary = convert::write_bag(
+        ids.iter().map(|id| rope3d::read_frame(&root, id)),
+        &out,
+        &ConvertOptions::default(),
+        "rope3d",
+        &root,
+        |_| {},
+    )
+    .unwrap();
+    assert_eq!((summary.frames, summary.objects), (1, 2));
+    let sidecar = GroundTruthSidecar::read(&out).unwrap();
+    assert_eq!(sidecar.dataset, "rope3d");
+    assert_eq!(sidecar.frames[0].objects[1].type_name, "pedestrian");
+}
