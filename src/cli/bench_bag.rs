@@ -126,9 +126,14 @@ pub fn run(
     keep: bool,
 ) -> anyhow::Result<ExitCode> {
     let reps = repetitions.max(1);
-    let dir = dir.unwrap_or_else(|| {
-        std::env::temp_dir().join(format!("bevheight-bench-bag-{}", std::process::id()))
-    });
+    // A folder of our own is removed afterwards; a given one is left (only our bags go).
+    let (dir, own_dir) = match dir {
+        Some(d) => (d, false),
+        None => (
+            std::env::temp_dir().join(format!("bevheight-bench-bag-{}", std::process::id())),
+            true,
+        ),
+    };
     std::fs::create_dir_all(&dir)?;
     println!(
         "bag read throughput, {size_mb} MB of payload ({} KiB images + CameraInfo), median of {reps}",
@@ -156,7 +161,7 @@ pub fn run(
                     n as f64 / s
                 );
             };
-            row("bevheight (write)", write_s, count, bytes);
+            anyhow::ensure!(bytes >= size_mb * 1_000_000, "generated {bytes} bytes");
             let mut times = Vec::with_capacity(reps);
             let mut seen = (0, 0);
             for _ in 0..reps {
@@ -165,7 +170,9 @@ pub fn run(
                 times.push(s);
                 seen = (n, b);
             }
+            // MB/s of every message's CDR payload (images, CameraInfo, headers), as read.
             let payload = seen.1;
+            row("bevheight (write)", write_s, count, payload);
             row("bevheight (read)", median(times), seen.0, payload);
             match rosbags_time(&path, reps) {
                 Ok((s, n, b)) => {
@@ -185,7 +192,9 @@ pub fn run(
         Ok(())
     })();
     if !keep {
-        let _ = std::fs::remove_dir(&dir);
+        if own_dir {
+            let _ = std::fs::remove_dir(&dir);
+        }
     } else {
         println!("bags kept in {}", dir.display());
     }

@@ -308,19 +308,46 @@ fn car_3d_moderate_loose(r: &Report) -> f64 {
     .unwrap()
 }
 
-/// Valid moderate Car ground truth (truncation 0, occlusion ≤ 1, 2D height > 25 px).
-fn moderate_cars(root: &Path, sidecar: &GroundTruthSidecar) -> usize {
-    sidecar
-        .frames
-        .iter()
-        .flat_map(|f| read_dair_labels(root, &f.id).unwrap())
-        .filter(|l| {
-            bevheight::eval::dair::ground_truth_class(&l.type_name) == "Car"
+/// The ids (`frame/index`) of the valid moderate Car ground truth (truncation 0,
+/// occlusion ≤ 1, 2D height > 25 px, w > 0).
+fn moderate_cars(root: &Path, sidecar: &GroundTruthSidecar) -> std::collections::BTreeSet<String> {
+    let mut ids = std::collections::BTreeSet::new();
+    for f in &sidecar.frames {
+        for (j, l) in read_dair_labels(root, &f.id).unwrap().iter().enumerate() {
+            if bevheight::eval::dair::ground_truth_class(&l.type_name) == "Car"
                 && l.truncated_state == 0.0
                 && l.occluded_state <= 1.0
                 && l.bbox[3] - l.bbox[1] > 25.0
-        })
-        .count()
+                && l.w > 0.0
+            {
+                ids.insert(format!("{}/{j}", f.id));
+            }
+        }
+    }
+    ids
+}
+
+/// The AP|R40 of `k` true positives and no false positive among `n` valid objects, by the
+/// official rule: `get_thresholds` keeps one score per 1/40 of recall (a threshold is taken
+/// unless the next score lands closer to the current recall), precision is 1 at every kept
+/// threshold, and AP sums the precision at sample points 1..40 over 40.
+fn all_tp_r40(k: usize, n: usize) -> f64 {
+    let mut current = 0.0;
+    let mut thresholds = 0usize;
+    for i in 0..k {
+        let l = (i + 1) as f64 / n as f64;
+        let r = if i + 1 < k {
+            (i + 2) as f64 / n as f64
+        } else {
+            l
+        };
+        if r - current < current - l && i + 1 < k {
+            continue;
+        }
+        thresholds += 1;
+        current += 1.0 / 40.0;
+    }
+    (thresholds.min(41) - 1) as f64 / 40.0 * 100.0
 }
 
 #[test]
@@ -330,7 +357,8 @@ fn eval_bag_equals_eval_dair_on_the_source_folder() {
     synth_fixture(&root, 6, 960, 540);
     let gt_bag = convert_fixture(&root, &dir.path().join("gt"), StorageFormat::Mcap);
     let sidecar = GroundTruthSidecar::read(&gt_bag).unwrap();
-    let n_cars = moderate_cars(&root, &sidecar);
+    let valid = moderate_cars(&root, &sidecar);
+    let n_cars = valid.len();
     assert!(
         n_cars >= 41,
         "fixture too small for R40 to reach 100 ({n_cars} moderate cars)"
@@ -349,8 +377,26 @@ fn eval_bag_equals_eval_dair_on_the_source_folder() {
             }
         }
     });
+    // Half-correct: the detections of every second valid moderate car dropped, everything
+    // else perfect: k true positives, no false positive, n − k misses.
+    let mut nth = 0;
+    let half = gt_as_detections(&gt_bag, |_, boxes| {
+        boxes.retain(|b| {
+            if !valid.contains(&b.id) {
+                return true;
+            }
+            nth += 1;
+            nth % 2 == 1
+        })
+    });
+    let kept = n_cars.div_ceil(2);
+    let expected_half = all_tp_r40(kept, n_cars);
     let mut results = Vec::new();
-    for (name, dets) in [("perfect", &perfect), ("degraded", &degraded)] {
+    for (name, dets) in [
+        ("perfect", &perfect),
+        ("degraded", &degraded),
+        ("half", &half),
+    ] {
         let det_bag = dir.path().join(name);
         write_detection_bag(&det_bag, dets);
         let json = dir.path().join(format!("{name}.json"));
@@ -364,6 +410,15 @@ fn eval_bag_equals_eval_dair_on_the_source_folder() {
     }
     assert!((results[0] - 100.0).abs() < 1e-9, "perfect: {}", results[0]);
     assert!(results[1] < 90.0, "degraded: {}", results[1]);
+    assert!(
+        (results[2] - expected_half).abs() < 1e-9,
+        "half-correct: {} != {expected_half} ({kept} of {n_cars})",
+        results[2]
+    );
+    assert!(
+        expected_half > 45.0 && expected_half < 55.0,
+        "{expected_half}"
+    );
 
     // A detection stamp that is no frame of the ground truth is refused.
     let mut off = perfect.clone();
@@ -474,4 +529,48 @@ fn rope3d_folder_converts_with_the_official_frame() {
     let sidecar = GroundTruthSidecar::read(&out).unwrap();
     assert_eq!(sidecar.dataset, "rope3d");
     assert_eq!(sidecar.frames[0].objects[1].type_name, "pedestrian");
+}
+
+#[test]
+fn bench_bag_prints_both_storages_and_rosbags() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args([
+            "bench",
+            "bag",
+            "--size-mb",
+            "1",
+            "--repetitions",
+            "1",
+            "--dir",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for storage in ["mcap", "sqlite3"] {
+        let rows: Vec<&str> = stdout.lines().filter(|l| l.starts_with(storage)).collect();
+        assert!(
+            rows.iter().any(|l| l.contains("bevheight (read)")),
+            "{stdout}"
+        );
+        if py::python().is_some() {
+            assert!(
+                rows.iter().any(|l| l.contains("rosbags (Python read)")),
+                "{stdout}"
+            );
+        }
+    }
+    // The generated bags are removed unless --keep.
+    assert_eq!(
+        std::fs::read_dir(dir.path())
+            .map(|d| d.count())
+            .unwrap_or(0),
+        0
+    );
 }
