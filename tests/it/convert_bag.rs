@@ -574,3 +574,48 @@ fn bench_bag_prints_both_storages_and_rosbags() {
         0
     );
 }
+
+#[test]
+fn convert_cli_limits_frames_and_sets_stamps() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("dair");
+    synth_fixture(&root, 3, 64, 48);
+    let bag = dir.path().join("bag");
+    let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["convert", "dair-v2x-i"])
+        .arg(&root)
+        .arg("-o")
+        .arg(&bag)
+        .args(["--storage", "sqlite3", "--limit", "2", "--rate-hz", "20"])
+        .args(["--start-ns", "5000000000"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let reader = BagReader::open(&bag).unwrap();
+    assert_eq!(reader.storage(), StorageFormat::Sqlite3);
+    let stamps: Vec<u64> = reader
+        .messages(&ReadFilter::default().topic("/camera/image/compressed"))
+        .unwrap()
+        .map(|m| m.unwrap().log_time_ns)
+        .collect();
+    assert_eq!(stamps, [5_000_000_000, 5_050_000_000]);
+    // The val split of the synth split file (val fraction 0.5: frames 1 …).
+    let split = GroundTruthSidecar::read(&bag).unwrap();
+    assert_eq!(split.frames.len(), 2);
+    let val = dair::frame_ids(&root, Some("val"), None).unwrap();
+    assert!(!val.is_empty() && val.len() < 3, "{val:?}");
+    // An existing output is refused, not overwritten.
+    let again = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["convert", "dair-v2x-i"])
+        .arg(&root)
+        .arg("-o")
+        .arg(&bag)
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already exists"));
+}
