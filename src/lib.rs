@@ -14,5 +14,6 @@ pub mod geometry;
 pub mod live;
 pub mod model;
 pub mod msgs;
+pub mod parity;
 pub mod replay;
 pub mod viz;
