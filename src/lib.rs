@@ -15,4 +15,5 @@ pub mod live;
 pub mod model;
 pub mod msgs;
 pub mod parity;
+pub mod replay;
 pub mod viz;

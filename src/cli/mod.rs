@@ -5,13 +5,16 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod bench;
+pub mod bench_bag;
 pub mod calib;
+pub mod convert;
 pub mod detect;
 pub mod eval;
 pub mod import;
 pub mod model_args;
 pub mod parity;
 pub mod preset;
+pub mod replay;
 pub mod synth;
 
 /// Top-level arguments of the `bevheight` binary.
@@ -35,11 +38,12 @@ pub enum Command {
     /// Detect 3D boxes in one image.
     Detect(detect::DetectArgs),
     /// Replay a rosbag2 through the detector.
-    Replay(PendingArgs),
+    Replay(replay::ReplayArgs),
     /// Evaluate detections (KITTI / DAIR-V2X-I AP).
     Eval(eval::EvalArgs),
     /// Convert a dataset to a rosbag2.
-    Convert(PendingArgs),
+    #[command(subcommand)]
+    Convert(convert::ConvertCommand),
     /// Generate synthetic roadside scenes.
     Synth(synth::SynthArgs),
     /// Train a model in burn.
@@ -85,9 +89,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Synth(args) => return synth::run(&args),
         Command::Node(_) => "node",
         Command::Detect(args) => return detect::run(&args),
-        Command::Replay(_) => "replay",
+        Command::Replay(args) => return replay::run(args),
         Command::Eval(args) => return eval::run(args),
-        Command::Convert(_) => "convert",
+        Command::Convert(cmd) => return convert::run(cmd),
         Command::Train(_) => "train",
         Command::Import(args) => return import::run(&args),
         Command::Preset(cmd) => return preset::run(&cmd),
