@@ -6,7 +6,6 @@ use std::time::Instant;
 use clap::Subcommand;
 
 use anyhow::{Context, bail};
-use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 
 use crate::calib::{Calibration, CameraPose, Extrinsics, Intrinsics};
@@ -14,12 +13,14 @@ use crate::geometry::{
     Axis, BevGrid, BinSpec, Frustum, Geometry, ImageTransform, LiftCamera, LiftKind, build_table,
 };
 use crate::model::config::ModelConfig;
-use crate::model::{BevHeight, PoolIndex, decode, task_maps, voxel_pool};
+use crate::model::{BevHeight, PoolIndex, decode, task_maps};
 
-/// The default cases of `bench model`: the golden's small network, a mid-size R50 and the
-/// official R50 DAIR-V2X-I preset at 864×1536.
-pub const DEFAULT_MODEL_CASES: [&str; 3] = [
+/// The default cases of `bench model`: the golden's small network with its BEVHeight++ and
+/// BEVDepth siblings, a mid-size R50 and the official R50 DAIR-V2X-I preset at 864×1536.
+pub const DEFAULT_MODEL_CASES: [&str; 5] = [
     "bevheight_golden_small",
+    "bevheight_plus_small",
+    "bevdepth_small",
     "bevheight_r50_dair_102_128x128@448x768",
     "bevheight_r50_dair_102_128x128",
 ];
@@ -152,7 +153,7 @@ pub const MODEL_STAGES: [&str; 7] = [
     "backbone",
     "neck",
     "height net",
-    "lift+pool",
+    "lift+pool (+fusion)",
     "BEV trunk+head",
     "decode",
     "total",
@@ -164,7 +165,7 @@ fn timed_forward(
     cfg: &ModelConfig,
     img: &Tensor<4>,
     mlp: &Tensor<2>,
-    pool: &PoolIndex,
+    pools: &[PoolIndex],
 ) -> [f64; 7] {
     let mut ms = [0.0; 7];
     let start = Instant::now();
@@ -184,8 +185,7 @@ fn timed_forward(
     let hn = model.backbone.height_net.forward(img_feats, mlp.clone());
     std::hint::black_box(sync(&hn.height_logits) + sync(&hn.context));
     mark(2, &mut lap);
-    let prob = softmax(hn.height_logits, 1);
-    let bev = voxel_pool(prob, hn.context, pool);
+    let bev = model.lift_and_pool(&hn, pools).bev_feat;
     std::hint::black_box(sync(&bev));
     mark(3, &mut lap);
     let tasks = model.head.forward(bev);
@@ -222,7 +222,11 @@ fn bench_model(cases: &[(String, ModelConfig)], iterations: usize, warmup: usize
         let model = BevHeight::new(cfg, &device);
         let geo = Geometry::build(&calib, &cfg.geometry_config(), 0)
             .expect("invariant: validated preset has a valid lift geometry");
-        let pool = PoolIndex::new(&geo.tables[0], &device);
+        let pools: Vec<PoolIndex> = geo
+            .tables
+            .iter()
+            .map(|t| PoolIndex::new(t, &device))
+            .collect();
         let mlp: Tensor<2> =
             Tensor::from_data(TensorData::new(geo.mlp_input.to_vec(), [1, 27]), &device);
         let img: Tensor<4> = Tensor::random(
@@ -231,10 +235,10 @@ fn bench_model(cases: &[(String, ModelConfig)], iterations: usize, warmup: usize
             &device,
         );
         for _ in 0..warmup {
-            timed_forward(&model, cfg, &img, &mlp, &pool);
+            timed_forward(&model, cfg, &img, &mlp, &pools);
         }
         let runs: Vec<[f64; 7]> = (0..iterations)
-            .map(|_| timed_forward(&model, cfg, &img, &mlp, &pool))
+            .map(|_| timed_forward(&model, cfg, &img, &mlp, &pools))
             .collect();
         print!("| {label} |");
         for i in 0..MODEL_STAGES.len() {
@@ -245,7 +249,8 @@ fn bench_model(cases: &[(String, ModelConfig)], iterations: usize, warmup: usize
         notes.push(format!(
             "{label}: {} kept lift points in {} (cell, pixel) pairs; lift table + pool index \
              built once per calibration, untimed above",
-            pool.num_points, pool.num_pairs
+            pools.iter().map(|p| p.num_points).sum::<usize>(),
+            pools.iter().map(|p| p.num_pairs).sum::<usize>()
         ));
     }
     println!();

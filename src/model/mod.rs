@@ -72,6 +72,19 @@ pub struct BevHeight {
     lift_bins: Vec<usize>,
 }
 
+/// The outputs of [`BevHeight::lift_and_pool`] (see the fields of [`ForwardOutput`]).
+#[derive(Debug, Clone)]
+pub struct LiftOutput {
+    /// Softmax over the main lift's bins.
+    pub height_prob: Tensor<4>,
+    /// BEVHeight++: softmax over the depth bins.
+    pub depth_prob: Option<Tensor<4>>,
+    /// BEVHeight++: the depth and height BEVs before fusion.
+    pub bev_lifts: Vec<Tensor<4>>,
+    /// BEV features into the head.
+    pub bev_feat: Tensor<4>,
+}
+
 /// Every tensor of one forward pass.
 #[derive(Debug, Clone)]
 pub struct ForwardOutput {
@@ -149,29 +162,12 @@ impl BevHeight {
             .backbone
             .height_net
             .forward(img_feats.clone(), mlp_input);
-        let logits = height_net.height_logits.clone();
-        let (height_prob, depth_prob, bev_lifts, bev_feat) = if !self.fused {
-            let prob = softmax(logits, 1);
-            let bev = voxel_pool(prob.clone(), height_net.context.clone(), &pools[0]);
-            (prob, None, Vec::new(), bev)
-        } else {
-            {
-                let (nd, nh) = (self.lift_bins[0], self.lift_bins[1]);
-                let depth = softmax(logits.clone().narrow(1, 0, nd), 1);
-                let height = softmax(logits.narrow(1, nd, nh), 1);
-                // Image-view fusion: the height distribution appended to the context.
-                let feat = Tensor::cat(vec![height_net.context.clone(), height.clone()], 1);
-                let bev_d = voxel_pool(depth.clone(), feat.clone(), &pools[0]);
-                let bev_h = voxel_pool(height.clone(), feat, &pools[1]);
-                let fused = self
-                    .backbone
-                    .dh_fusion
-                    .as_ref()
-                    .expect("invariant: BEVHeight++ has a fusion module")
-                    .forward(bev_d.clone(), bev_h.clone());
-                (height, Some(depth), vec![bev_d, bev_h], fused)
-            }
-        };
+        let LiftOutput {
+            height_prob,
+            depth_prob,
+            bev_lifts,
+            bev_feat,
+        } = self.lift_and_pool(&height_net, pools);
         let tasks = self.head.forward(bev_feat.clone());
         ForwardOutput {
             img_feats,
@@ -181,6 +177,44 @@ impl BevHeight {
             bev_lifts,
             bev_feat,
             tasks,
+        }
+    }
+
+    /// The lift stage: softmax over the bins, the lift through each pooling index and, for
+    /// BEVHeight++, the image-view concat and DHFusion.
+    ///
+    /// # Panics
+    /// If `pools` holds fewer indices than the model has lifts.
+    pub fn lift_and_pool(&self, height_net: &HeightNetOutput, pools: &[PoolIndex]) -> LiftOutput {
+        let logits = height_net.height_logits.clone();
+        if !self.fused {
+            let prob = softmax(logits, 1);
+            let bev = voxel_pool(prob.clone(), height_net.context.clone(), &pools[0]);
+            return LiftOutput {
+                height_prob: prob,
+                depth_prob: None,
+                bev_lifts: Vec::new(),
+                bev_feat: bev,
+            };
+        }
+        let (nd, nh) = (self.lift_bins[0], self.lift_bins[1]);
+        let depth = softmax(logits.clone().narrow(1, 0, nd), 1);
+        let height = softmax(logits.narrow(1, nd, nh), 1);
+        // Image-view fusion: the height distribution appended to the context.
+        let feat = Tensor::cat(vec![height_net.context.clone(), height.clone()], 1);
+        let bev_d = voxel_pool(depth.clone(), feat.clone(), &pools[0]);
+        let bev_h = voxel_pool(height.clone(), feat, &pools[1]);
+        let fused = self
+            .backbone
+            .dh_fusion
+            .as_ref()
+            .expect("invariant: BEVHeight++ has a fusion module")
+            .forward(bev_d.clone(), bev_h.clone());
+        LiftOutput {
+            height_prob: height,
+            depth_prob: Some(depth),
+            bev_lifts: vec![bev_d, bev_h],
+            bev_feat: fused,
         }
     }
 
