@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 pub mod bench;
 pub mod calib;
 pub mod eval;
+pub mod node;
 pub mod synth;
 
 /// Top-level arguments of the `bevheight` binary.
@@ -26,7 +27,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run the ROS 2 node.
-    Node(PendingArgs),
+    Node(crate::ros::NodeArgs),
     /// Detect 3D boxes in one image.
     Detect(PendingArgs),
     /// Replay a rosbag2 through the detector.
@@ -73,7 +74,7 @@ pub fn init_tracing() {
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let name = match cli.command {
         Command::Synth(args) => return synth::run(&args),
-        Command::Node(_) => "node",
+        Command::Node(args) => return node::run(&args),
         Command::Detect(_) => "detect",
         Command::Replay(_) => "replay",
         Command::Eval(args) => return eval::run(args),

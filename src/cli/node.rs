@@ -1,0 +1,13 @@
+//! `bevheight node`: resolve parameters, load the detector, run the ROS 2 node.
+
+use std::process::ExitCode;
+
+use crate::ros::{self, NodeArgs};
+
+/// Runs `bevheight node` until SIGINT/SIGTERM.
+pub fn run(args: &NodeArgs) -> anyhow::Result<ExitCode> {
+    let resolved = ros::resolve(args)?;
+    let step = ros::detector_step::load(&resolved.config)?;
+    ros::node::run(resolved.identity, resolved.params, resolved.config, step)?;
+    Ok(ExitCode::SUCCESS)
+}

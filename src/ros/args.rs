@@ -1,0 +1,128 @@
+//! `bevheight node` command line: our flags plus the cheap part of `--ros-args`.
+//!
+//! Understood after `--ros-args`: `-r/--remap from:=to` (topic remaps and the special
+//! `__node:=name`, `__ns:=/namespace`), `-p/--param name:=value`, `--params-file FILE`.
+//! Anything else there is refused with a message naming it.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Arguments of `bevheight node`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct NodeArgs {
+    /// ROS 2 parameter file (`/**: ros__parameters:` layout); may be repeated, later wins.
+    #[arg(long = "params-file")]
+    pub params_files: Vec<PathBuf>,
+    /// Node name (default `bevheight`; `--ros-args -r __node:=NAME` also works).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Node namespace (default `/`; `--ros-args -r __ns:=/NS` also works).
+    #[arg(long)]
+    pub namespace: Option<String>,
+    /// `--ros-args …` and everything after it.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub ros_args: Vec<String>,
+}
+
+/// The parsed `--ros-args` part.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RosArgs {
+    /// Topic remaps `from → to` (names as written, relative or absolute).
+    pub remaps: BTreeMap<String, String>,
+    /// `-p name:=value` overrides in order.
+    pub params: Vec<String>,
+    /// `--params-file` files in order.
+    pub params_files: Vec<PathBuf>,
+    /// `__node:=` remap.
+    pub node_name: Option<String>,
+    /// `__ns:=` remap.
+    pub namespace: Option<String>,
+}
+
+/// Parses the trailing arguments (`--ros-args -r a:=b -p n:=v …`).
+pub fn parse_ros_args(args: &[String]) -> Result<RosArgs, String> {
+    let mut out = RosArgs::default();
+    let mut it = args.iter().peekable();
+    while let Some(arg) = it.next() {
+        let mut value = |flag: &str| {
+            it.next()
+                .cloned()
+                .ok_or_else(|| format!("{flag} needs a value after it"))
+        };
+        match arg.as_str() {
+            "--ros-args" | "--" => {}
+            "-r" | "--remap" => {
+                let v = value(arg)?;
+                let (from, to) = v
+                    .split_once(":=")
+                    .ok_or_else(|| format!("remap {v:?} must be from:=to"))?;
+                match from {
+                    "__node" | "__name" => out.node_name = Some(to.to_owned()),
+                    "__ns" => out.namespace = Some(to.to_owned()),
+                    _ => {
+                        out.remaps.insert(from.to_owned(), to.to_owned());
+                    }
+                }
+            }
+            "-p" | "--param" => out.params.push(value(arg)?),
+            "--params-file" => out.params_files.push(PathBuf::from(value(arg)?)),
+            other => {
+                return Err(format!(
+                    "unsupported argument {other:?}: after --ros-args use -r from:=to, \
+                     -p name:=value or --params-file FILE"
+                ));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Applies remaps to a topic name as written in the node (`image`, `/tf`); a remap may be
+/// given with or without the namespace-relative form.
+pub fn remap(remaps: &BTreeMap<String, String>, name: &str) -> String {
+    remaps
+        .get(name)
+        .or_else(|| remaps.get(&format!("~/{name}")))
+        .cloned()
+        .unwrap_or_else(|| name.to_owned())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(v: &[&str]) -> Vec<String> {
+        v.iter().map(|x| (*x).to_owned()).collect()
+    }
+
+    #[test]
+    fn ros_args_remaps_params_and_node_names() {
+        let a = parse_ros_args(&s(&[
+            "--ros-args",
+            "-r",
+            "image:=/cam/image_raw",
+            "-r",
+            "__node:=det",
+            "-r",
+            "__ns:=/site",
+            "-p",
+            "road_frame:=map",
+            "--params-file",
+            "x.yaml",
+        ]))
+        .unwrap();
+        assert_eq!(remap(&a.remaps, "image"), "/cam/image_raw");
+        assert_eq!(remap(&a.remaps, "camera_info"), "camera_info");
+        assert_eq!(a.node_name.as_deref(), Some("det"));
+        assert_eq!(a.namespace.as_deref(), Some("/site"));
+        assert_eq!(a.params, s(&["road_frame:=map"]));
+        assert_eq!(a.params_files, vec![PathBuf::from("x.yaml")]);
+        let e = parse_ros_args(&s(&["--ros-args", "--enclave", "x"])).unwrap_err();
+        assert!(e.contains("--enclave"), "{e}");
+        assert!(
+            parse_ros_args(&s(&["-r"]))
+                .unwrap_err()
+                .contains("needs a value")
+        );
+    }
+}

@@ -1,0 +1,213 @@
+//! One camera of the node: its calibration store, newest-wins slot, diagnostics and the
+//! handlers its subscriptions call. Handlers run on the DDS executor threads and never run
+//! the network; they decode, validate, count and hand the frame to the slot.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+
+use tracing::{debug, info};
+
+use super::config::CameraConfig;
+use super::convert;
+use crate::frame::Frame;
+use crate::live::{
+    CalibrationStore, DiagnosticReport, Diagnostics, LatestSlot, Rejection, TfBuffer, Update,
+};
+use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage, Image};
+
+/// How many `(stamp, generation)` pairs of recent outputs diagnostics reports.
+pub const RECENT_OUTPUTS: usize = 64;
+
+pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Wall clock in nanoseconds since the epoch (the clock image stamps are in).
+pub fn now_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
+
+/// Wakes the inference thread when any camera's slot gets a frame.
+#[derive(Debug, Default)]
+pub struct Wake {
+    count: Mutex<u64>,
+    cond: std::sync::Condvar,
+}
+
+impl Wake {
+    /// Signals that a frame is waiting.
+    pub fn notify(&self) {
+        *lock(&self.count) += 1;
+        self.cond.notify_one();
+    }
+
+    /// Waits until notified after `seen` or `timeout`; returns the new count.
+    pub fn wait(&self, seen: u64, timeout: std::time::Duration) -> u64 {
+        let guard = lock(&self.count);
+        let (guard, _) = self
+            .cond
+            .wait_timeout_while(guard, timeout, |c| *c == seen)
+            .unwrap_or_else(PoisonError::into_inner);
+        *guard
+    }
+}
+
+/// Runtime state of one camera.
+pub struct Camera {
+    /// Its configuration.
+    pub config: CameraConfig,
+    /// Its calibration.
+    pub store: Arc<CalibrationStore>,
+    /// Newest frame waiting for inference.
+    pub slot: LatestSlot<Frame>,
+    /// Its health counters.
+    pub diagnostics: Mutex<Diagnostics>,
+    /// `(stamp_ns, generation)` of recent outputs, newest last.
+    pub recent: Mutex<VecDeque<(i64, u64)>>,
+    /// The optical frame used for TF: configured, else learned from the first image.
+    pub camera_frame: Mutex<Option<String>>,
+    wake: Arc<Wake>,
+}
+
+impl Camera {
+    /// A camera with its store, an empty slot (frames older than `max_age_ns` when taken are
+    /// dropped as stale) and fresh diagnostics.
+    pub fn new(
+        config: CameraConfig,
+        store: Arc<CalibrationStore>,
+        max_age_ns: Option<i64>,
+        wake: Arc<Wake>,
+    ) -> Self {
+        let camera_frame = Mutex::new(config.camera_frame.clone());
+        Self {
+            config,
+            store,
+            slot: LatestSlot::new(max_age_ns),
+            diagnostics: Mutex::new(Diagnostics::new(5_000_000_000, 200)),
+            recent: Mutex::new(VecDeque::new()),
+            camera_frame,
+            wake,
+        }
+    }
+
+    /// Counts a refused input (and logs it at debug level: refusals can come at frame rate).
+    pub fn refuse(&self, r: &Rejection) {
+        debug!("{}: refused input: {}", self.config.label(), r.reason);
+        lock(&self.diagnostics).record_malformed(r.cause, now_ns());
+    }
+
+    /// `image` callback.
+    pub fn on_image(&self, msg: &Image, tf: &Mutex<TfBuffer>, road_frame: &str) {
+        lock(&self.diagnostics).record_input(now_ns());
+        match convert::image_to_frame(msg) {
+            Ok(frame) => self.accept(frame, tf, road_frame),
+            Err(r) => self.refuse(&r),
+        }
+    }
+
+    /// `image/compressed` callback.
+    pub fn on_compressed(&self, msg: &CompressedImage, tf: &Mutex<TfBuffer>, road_frame: &str) {
+        lock(&self.diagnostics).record_input(now_ns());
+        match convert::compressed_to_frame(msg) {
+            Ok(frame) => self.accept(frame, tf, road_frame),
+            Err(r) => self.refuse(&r),
+        }
+    }
+
+    /// `camera_info` callback: intrinsics into the store (unchanged ones cost nothing).
+    pub fn on_camera_info(&self, msg: &CameraInfo) {
+        match self
+            .store
+            .set_camera_info(&convert::camera_info_fields(msg))
+        {
+            Ok(Update::Applied { generation }) => {
+                info!(
+                    "{}: camera_info → calibration generation {generation}",
+                    self.config.label()
+                );
+            }
+            Ok(_) => {}
+            Err(r) => self.refuse(&r),
+        }
+    }
+
+    /// Looks up `road_frame ← camera frame` at `stamp_ns` (0 = latest) and offers it to the
+    /// store. Silent while TF does not know the frames yet (the store reports what it waits
+    /// for); refusals are counted.
+    pub fn update_from_tf(&self, tf: &TfBuffer, road_frame: &str, stamp_ns: i64) {
+        let Some(camera) = lock(&self.camera_frame).clone() else {
+            return;
+        };
+        if !(tf.has_frame(road_frame) && tf.has_frame(&camera)) {
+            return;
+        }
+        match tf.lookup(road_frame, &camera, stamp_ns) {
+            Ok(iso) => match self.store.set_tf(iso) {
+                Ok(Update::Applied { generation }) => info!(
+                    "{}: tf {road_frame} ← {camera} → calibration generation {generation}",
+                    self.config.label()
+                ),
+                Ok(_) => {}
+                Err(r) => self.refuse(&r),
+            },
+            Err(e) => debug!("{}: tf lookup: {e}", self.config.label()),
+        }
+    }
+
+    fn accept(&self, frame: Frame, tf: &Mutex<TfBuffer>, road_frame: &str) {
+        {
+            let mut known = lock(&self.camera_frame);
+            if known.is_none() && !frame.frame_id.is_empty() {
+                info!(
+                    "{}: camera frame {:?} (from the image header)",
+                    self.config.label(),
+                    frame.frame_id
+                );
+                *known = Some(frame.frame_id.clone());
+            }
+        }
+        self.update_from_tf(&lock(tf), road_frame, frame.stamp_ns);
+        // A superseded or out-of-order frame is counted by the slot itself.
+        let _ = self.slot.put(frame.stamp_ns, frame);
+        self.wake.notify();
+    }
+
+    /// Records one published output.
+    pub fn record_output(&self, stamp_ns: i64, generation: u64, latency_ns: i64) {
+        lock(&self.diagnostics).record_latency(latency_ns);
+        let mut recent = lock(&self.recent);
+        recent.push_back((stamp_ns, generation));
+        while recent.len() > RECENT_OUTPUTS {
+            recent.pop_front();
+        }
+    }
+
+    /// The diagnostics report now, with slot drops, calibration state and recent outputs.
+    pub fn report(&self, now_ns: i64) -> DiagnosticReport {
+        let mut d = lock(&self.diagnostics);
+        for (cause, n) in self.slot.drops().pairs() {
+            if n > 0 {
+                d.set_drops(cause, n);
+            }
+        }
+        d.set_calibration(self.store.status());
+        let mut report = d.report(now_ns);
+        drop(d);
+        let recent = lock(&self.recent);
+        let pairs: Vec<String> = recent.iter().map(|(s, g)| format!("{s}:{g}")).collect();
+        report
+            .values
+            .push(("recent_outputs".into(), pairs.join(",")));
+        if let Some((s, g)) = recent.back() {
+            report
+                .values
+                .push(("last_output_stamp_ns".into(), s.to_string()));
+            report
+                .values
+                .push(("last_output_generation".into(), g.to_string()));
+        }
+        report
+    }
+}
