@@ -6,8 +6,12 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod calib;
+pub mod detect;
 pub mod eval;
+pub mod import;
+pub mod model_args;
 pub mod node;
+pub mod preset;
 pub mod synth;
 
 /// Top-level arguments of the `bevheight` binary.
@@ -29,7 +33,7 @@ pub enum Command {
     /// Run the ROS 2 node.
     Node(crate::ros::NodeArgs),
     /// Detect 3D boxes in one image.
-    Detect(PendingArgs),
+    Detect(detect::DetectArgs),
     /// Replay a rosbag2 through the detector.
     Replay(PendingArgs),
     /// Evaluate detections (KITTI / DAIR-V2X-I AP).
@@ -40,8 +44,11 @@ pub enum Command {
     Synth(synth::SynthArgs),
     /// Train a model in burn.
     Train(PendingArgs),
-    /// Import an official PyTorch checkpoint.
-    Import(PendingArgs),
+    /// Import an official PyTorch checkpoint into a `.bpk` model package.
+    Import(import::ImportArgs),
+    /// Model presets.
+    #[command(subcommand)]
+    Preset(preset::PresetCommand),
     /// Benchmarks that print a table.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -60,10 +67,12 @@ pub struct PendingArgs {
     pub rest: Vec<String>,
 }
 
-/// Sets up `tracing` logs on stderr, filtered by `RUST_LOG` (default `info`).
+/// Sets up `tracing` logs on stderr, filtered by `RUST_LOG` (default `info`, with the DDS
+/// stack's own chatter at `warn`).
 pub fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -75,12 +84,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let name = match cli.command {
         Command::Synth(args) => return synth::run(&args),
         Command::Node(args) => return node::run(&args),
-        Command::Detect(_) => "detect",
+        Command::Detect(args) => return detect::run(&args),
         Command::Replay(_) => "replay",
         Command::Eval(args) => return eval::run(args),
         Command::Convert(_) => "convert",
         Command::Train(_) => "train",
-        Command::Import(_) => "import",
+        Command::Import(args) => return import::run(&args),
+        Command::Preset(cmd) => return preset::run(&cmd),
         Command::Bench(cmd) => return bench::run(cmd),
         Command::Calib(cmd) => return calib::run(cmd),
         Command::Demo(_) => "demo",

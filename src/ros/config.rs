@@ -2,8 +2,10 @@
 //!
 //! | parameter | default | meaning |
 //! |---|---|---|
-//! | `model.preset` | `config/models/bevheight_golden_small.yaml` | model preset YAML |
-//! | `model.weights` | `""` | weights file (safetensors / burn record); empty = random init |
+//! | `model.preset` | `bevheight_golden_small` | shipped preset name or preset YAML |
+//! | `model.weights` | `""` | `.bpk` package, official `.safetensors` or `.ckpt` |
+//! | `model.random_weights` | `false` | run without weights (tests only) |
+//! | `model.backend` | `flex` | compute backend (`flex` CPU; `wgpu`/`cuda` when built in) |
 //! | `road_frame` | `road` | the frame boxes are published in; TF lookups `road_frame ← camera` |
 //! | `score_threshold` | `0.3` | boxes below are not published |
 //! | `diagnostics_period_s` | `1.0` | `/diagnostics` period |
@@ -27,8 +29,8 @@ use super::params::{ParamMap, ParamRead, ParamsError};
 use crate::live::pose_params::POSE_NAMES;
 use crate::live::{ParamValue, Precedence};
 
-/// Default model preset, relative to the working directory.
-pub const DEFAULT_PRESET: &str = "config/models/bevheight_golden_small.yaml";
+/// Default model preset: a shipped preset name (or a preset YAML path).
+pub const DEFAULT_PRESET: &str = "bevheight_golden_small";
 
 /// One camera's settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,6 +83,10 @@ pub struct NodeConfig {
     pub preset: PathBuf,
     /// Weights file, if any.
     pub weights: Option<PathBuf>,
+    /// Run without weights on purpose.
+    pub random_weights: bool,
+    /// Compute backend.
+    pub backend: crate::detector::Backend,
     /// Output / road frame.
     pub road_frame: String,
     /// Score threshold.
@@ -171,6 +177,7 @@ impl NodeConfig {
                 ));
             }
         };
+        let backend = p.str_or("model.backend", "flex")?;
         let score = p.f64_or("score_threshold", 0.3)?;
         if !(0.0..=1.0).contains(&score) {
             return Err(bad("score_threshold", format!("{score} is not in [0, 1]")));
@@ -186,6 +193,10 @@ impl NodeConfig {
         Ok(Self {
             preset: PathBuf::from(p.str_or("model.preset", DEFAULT_PRESET)?),
             weights: opt_path(p.str_or("model.weights", "")?),
+            random_weights: p.bool_or("model.random_weights", false)?,
+            backend: backend
+                .parse()
+                .map_err(|e| bad("model.backend", format!("{backend:?}: {e}")))?,
             road_frame: p.str_or("road_frame", "road")?,
             score_threshold: score as f32,
             diagnostics_period_s: period,
@@ -240,5 +251,30 @@ mod tests {
         let p =
             parse_params_yaml("/**: {ros__parameters: {image_reliability: fast}}", "/n").unwrap();
         assert!(NodeConfig::from_params(&p).is_err());
+    }
+
+    #[test]
+    fn the_shipped_sample_parameter_files_are_valid() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/config");
+        let one = crate::ros::params::load_params_file(
+            std::path::Path::new(&format!("{dir}/bevheight.param.yaml")),
+            "/bevheight",
+        )
+        .unwrap();
+        let c = NodeConfig::from_params(&one).unwrap();
+        assert_eq!(c.cameras.len(), 1);
+        assert!(c.cameras[0].calibration_file.is_some());
+        let four = crate::ros::params::load_params_file(
+            std::path::Path::new(&format!("{dir}/bevheight_4cam.param.yaml")),
+            "/intersection/bevheight",
+        )
+        .unwrap();
+        let c = NodeConfig::from_params(&four).unwrap();
+        let names: Vec<&str> = c.cameras.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["north", "east", "south", "west"]);
+        assert_eq!(
+            c.cameras[2].camera_frame.as_deref(),
+            Some("south_camera_optical")
+        );
     }
 }

@@ -29,7 +29,9 @@ use super::convert;
 use super::params::ParamMap;
 use super::step::DetectStep;
 use crate::live::pose_params::POSE_NAMES;
-use crate::live::{CalibrationStore, Diagnostics, ParamValue, Rejection, StoreConfig, TfBuffer};
+use crate::live::{
+    CalibrationStore, DiagnosticReport, Level, ParamValue, Rejection, StoreConfig, TfBuffer,
+};
 use crate::msgs::RosMessage;
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage, Image};
@@ -86,6 +88,49 @@ pub fn domain_from_env() -> anyhow::Result<(u16, bool)> {
     Ok((domain, localhost))
 }
 
+/// Refusal counters of the inputs the cameras share (`/tf`, `/tf_static`, parameter sets).
+#[derive(Debug, Default)]
+struct SharedInputs {
+    refused: BTreeMap<&'static str, u64>,
+    last_refusal_ns: Option<i64>,
+    transforms: u64,
+}
+
+impl SharedInputs {
+    fn refuse(&mut self, cause: &'static str) {
+        *self.refused.entry(cause).or_default() += 1;
+        self.last_refusal_ns = Some(now_ns());
+    }
+
+    fn report(&self, now: i64) -> DiagnosticReport {
+        let mut values = vec![(
+            "transforms_received".to_owned(),
+            self.transforms.to_string(),
+        )];
+        values.extend(
+            self.refused
+                .iter()
+                .map(|(k, v)| (format!("malformed.{k}"), v.to_string())),
+        );
+        let recent = self
+            .last_refusal_ns
+            .is_some_and(|t| now - t < 5_000_000_000);
+        let (level, message) = if recent {
+            (
+                Level::Warn,
+                "refused transforms or parameters in the last 5 s".to_owned(),
+            )
+        } else {
+            (Level::Ok, "ok".to_owned())
+        };
+        DiagnosticReport {
+            level,
+            message,
+            values,
+        }
+    }
+}
+
 fn qos(reliable: bool, durability: Durability, depth: usize) -> QosProfile {
     QosProfile {
         reliability: if reliable {
@@ -115,9 +160,12 @@ struct Wiring<'a> {
 }
 
 impl Wiring<'_> {
+    /// The topic's fully resolved name (remapped, then put under the node namespace when
+    /// relative). Resolved here: ros2-client 0.12.1 would give `rt//image` for a relative name
+    /// in the root namespace.
     fn name(&self, topic: &str) -> anyhow::Result<Name> {
-        let mapped = remap(&self.identity.remaps, topic);
-        Name::parse(&mapped).map_err(|e| anyhow!("topic name {mapped:?}: {e:?}"))
+        let full = self.absolute(topic);
+        Name::parse(&full).map_err(|e| anyhow!("topic name {full:?}: {e:?}"))
     }
 
     fn subscription<M: RosMessage + ros2_client::Message + 'static>(
@@ -198,7 +246,7 @@ fn from_param(v: &ParamValue) -> ParameterValue {
 fn validator(
     cameras: Vec<(CameraConfig, Arc<CalibrationStore>)>,
     started: Arc<AtomicBool>,
-    tf_diag: Arc<Mutex<Diagnostics>>,
+    tf_diag: Arc<Mutex<SharedInputs>>,
 ) -> Box<dyn Fn(&str, &ParameterValue) -> Result<(), String> + Send + Sync> {
     Box::new(move |name, value| {
         if !started.load(Ordering::SeqCst) {
@@ -213,7 +261,7 @@ fn validator(
                         Ok(())
                     } else {
                         warn!("{}: {name} = {value:?} refused: {}", cam.label(), r.reason);
-                        lock(&tf_diag).record_malformed("parameter_refused", now_ns());
+                        lock(&tf_diag).refuse("parameter_refused");
                         Err(r.reason)
                     };
                 }
@@ -287,7 +335,7 @@ pub fn run(
     let context = Context::from_domain_participant(participant).context("ROS 2 context")?;
 
     let started = Arc::new(AtomicBool::new(false));
-    let tf_diag = Arc::new(Mutex::new(Diagnostics::new(5_000_000_000, 10)));
+    let tf_diag = Arc::new(Mutex::new(SharedInputs::default()));
     let mut options = NodeOptions::new()
         .enable_rosout(true)
         .start_parameter_services(true)
@@ -300,6 +348,39 @@ pub fn run(
             Arc::clone(&tf_diag),
         ));
     let mut declared = params.clone();
+    // Every setting is a parameter, so `ros2 param get/list` show the values in force.
+    for (name, value) in [
+        (
+            "model.preset",
+            ParamValue::String(config.preset.display().to_string()),
+        ),
+        ("road_frame", ParamValue::String(config.road_frame.clone())),
+        (
+            "score_threshold",
+            ParamValue::Double(f64::from(config.score_threshold)),
+        ),
+        (
+            "diagnostics_period_s",
+            ParamValue::Double(config.diagnostics_period_s),
+        ),
+        (
+            "max_frame_age_s",
+            ParamValue::Double(config.max_frame_age_s.unwrap_or(0.0)),
+        ),
+        (
+            "image_reliability",
+            ParamValue::String(
+                if config.image_reliable {
+                    "reliable"
+                } else {
+                    "best_effort"
+                }
+                .into(),
+            ),
+        ),
+    ] {
+        declared.entry(name.to_owned()).or_insert(value);
+    }
     for cam in &cameras {
         for pose in POSE_NAMES {
             declared
@@ -409,6 +490,7 @@ pub fn run(
             while let Some(r) = stream.next().await {
                 let Ok((msg, _)) = r else { continue };
                 let mut buffer = lock(&tf);
+                lock(&diag).transforms += msg.transforms.len() as u64;
                 for t in convert::tf_transforms(&msg) {
                     let res = t.and_then(|t| {
                         buffer
@@ -417,7 +499,7 @@ pub fn run(
                     });
                     if let Err(r) = res {
                         warn!("tf: {}", r.reason);
-                        lock(&diag).record_malformed(r.cause, now_ns());
+                        lock(&diag).refuse(r.cause);
                     }
                 }
                 for cam in &cams {
@@ -533,7 +615,8 @@ pub fn run(
     if inference.join().is_err() {
         error!("the inference thread panicked");
     }
-    node.stop_spinner();
+    // Dropping the node stops its spinner; the runtime must still be running then.
+    drop(node);
     runtime.shutdown_timeout(Duration::from_secs(2));
     info!("{fqn}: stopped");
     Ok(())

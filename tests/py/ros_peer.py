@@ -447,9 +447,11 @@ def scenario_params(p, spec):
 
 def scenario_stream(p, spec):
     """Images at `image_hz`, pitch sets at `param_hz`, for `seconds`."""
-    image_dt, param_dt = 1.0 / spec["image_hz"], 1.0 / spec["param_hz"]
+    image_dt = 1.0 / spec["image_hz"]
+    param_dt = 1.0 / spec["param_hz"] if spec["param_hz"] > 0 else None
     stamp, det = p.until_detected(p.publish_raw, spec.get("timeout_s", 20))
     first = stamp
+    before = p.wait_diag(lambda v: v.get("last_output_stamp_ns") == str(stamp), 5)
     pitches = spec["pitches"]
     p.param_client.wait_for_service(timeout_sec=5)
     sent, param_futs, k = [], [], 0
@@ -462,7 +464,7 @@ def scenario_stream(p, spec):
                 p.publish_info()
             sent.append(p.publish_raw() if spec.get("kind", "raw") == "raw" else p.publish_jpeg())
             next_img += image_dt
-        if spec["param_hz"] > 0 and now >= next_par:
+        if param_dt is not None and now >= next_par:
             req = SetParameters.Request()
             pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=pitches[k % len(pitches)])
             req.parameters.append(Parameter(name="camera.pose.pitch", value=pv))
@@ -471,6 +473,9 @@ def scenario_stream(p, spec):
             next_par += param_dt
         p.spin(0.002)
     p.spin(2.0)
+    end = time.monotonic() + 15.0
+    while time.monotonic() < end and not all(f.done() for f in param_futs):
+        p.spin(0.05)
     v = p.wait_diag(lambda v: True, 1.5)
     results = [f.result().results[0].successful for f in param_futs if f.done()]
     dets = [(t, d) for t, d in p.detections if d["stamp_ns"] in set(sent)]
@@ -481,6 +486,7 @@ def scenario_stream(p, spec):
         "param_sets": len(param_futs),
         "param_ok": sum(1 for r in results if r),
         "param_answered": len(results),
+        "before": before,
         "diagnostics": v,
     }
 
@@ -511,6 +517,7 @@ def scenario_malformed(p, spec):
         ("jpeg", p.jpeg.data[: len(p.jpeg.data) // 3]),  # truncated JPEG
         ("jpeg", b"\x00" * 64),  # not a JPEG
         ("tiff", b"II*\x00" + b"\x00" * 60),  # unsupported format
+        ("png", p.jpeg.data),  # JPEG data labelled PNG
         ("jpeg", b""),  # empty
     ]:
         set_stamp(m.header, p.next_stamp())

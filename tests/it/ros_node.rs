@@ -1,0 +1,589 @@
+//! `bevheight node` against real ROS 2 peers: rclpy (PyPI `ros-jazzy-rclpy`, Fast DDS) publishes
+//! images and CameraInfo and calls the parameter services; Cyclone DDS (PyPI `cyclonedds`)
+//! publishes `/tf_static` and decodes the Detection3DArray, because the PyPI wheels have no
+//! tf2_msgs / vision_msgs (see `tests/py/ros_peer.py`).
+//!
+//! Each test spawns the peer (which publishes `/tf_static` before the node starts), then the
+//! built `bevheight` binary, on its own `ROS_DOMAIN_ID`; it stops the node with SIGTERM and
+//! checks that it exits cleanly. Without the Python packages a test prints why and returns,
+//! except when `CI` is set: then it fails.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use bevheight::calib::{self, Calibration};
+use serde_json::{Value, json};
+
+const PEER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/ros_peer.py");
+const CALIB: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calib/roadside_example.yaml");
+const IMAGE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/golden/official_bevheight/input_image_1920x1080.png"
+);
+const WEIGHTS: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/golden/official_bevheight/bevheight_state_dict.safetensors"
+);
+const PRESET: &str = "bevheight_golden_small";
+const CAMERA_FRAME: &str = "camera_optical";
+
+/// The pip line that provides the peer (also in `.ci/run`).
+const PIP: &str = "pip install ros-jazzy-rclpy ros-jazzy-rmw-fastrtps-cpp ros-jazzy-sensor-msgs \
+                   ros-jazzy-diagnostic-msgs ros-jazzy-visualization-msgs cyclonedds==11.0.1 numpy";
+
+fn python() -> Option<String> {
+    let py = std::env::var("BEVHEIGHT_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = Command::new(&py)
+        .args([
+            "-c",
+            "import rclpy, cyclonedds, numpy, sensor_msgs.msg, diagnostic_msgs.msg, \
+             visualization_msgs.msg, rcl_interfaces.srv",
+        ])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(py);
+    }
+    let why = format!("`{py}` lacks rclpy / cyclonedds ({PIP})");
+    if std::env::var_os("CI").is_some() {
+        panic!("CI is set, so the ROS 2 interop tests must run: {why}");
+    }
+    eprintln!("SKIPPED (not CI): {why}");
+    None
+}
+
+struct Fixture {
+    dir: tempfile::TempDir,
+    calibration: Calibration,
+    rgb: image::RgbImage,
+}
+
+impl Fixture {
+    fn new() -> Self {
+        let calibration = calib::load_complete(Path::new(CALIB)).expect("sample calibration");
+        let rgb = image::open(IMAGE).expect("golden input image").to_rgb8();
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::fs::write(dir.path().join("image.rgb"), rgb.as_raw()).expect("write raw");
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)
+            .encode_image(&rgb)
+            .expect("encode jpeg");
+        std::fs::write(dir.path().join("image.jpg"), &jpeg).expect("write jpeg");
+        Self {
+            dir,
+            calibration,
+            rgb,
+        }
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+
+    /// The peer's spec: image files, K, and `/tf_static` road ← camera optical.
+    fn spec(&self, extra: Value) -> PathBuf {
+        let iso = self.calibration.extrinsics.camera_to_road;
+        let (t, q) = (iso.translation.vector, iso.rotation.coords);
+        let k = self.calibration.intrinsics.k;
+        let mut spec = json!({
+            "image_raw": self.path("image.rgb"),
+            "image_jpeg": self.path("image.jpg"),
+            "width": self.rgb.width(),
+            "height": self.rgb.height(),
+            "camera_frame": CAMERA_FRAME,
+            "k": [k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(1, 0)], k[(1, 1)], k[(1, 2)],
+                  k[(2, 0)], k[(2, 1)], k[(2, 2)]],
+            "tf_static": [{"parent": "road", "child": CAMERA_FRAME,
+                           "t": [t.x, t.y, t.z], "q": [q.x, q.y, q.z, q.w]}],
+            "timeout_s": 30,
+        });
+        if let (Value::Object(s), Value::Object(e)) = (&mut spec, extra) {
+            s.extend(e);
+        }
+        let path = self.path("spec.json");
+        std::fs::write(&path, spec.to_string()).expect("write spec");
+        path
+    }
+
+    fn params(&self, extra: &str) -> PathBuf {
+        let text = format!(
+            "/**:\n  ros__parameters:\n    model:\n      preset: {PRESET}\n      weights: {WEIGHTS}\n    \
+             road_frame: road\n    camera_frame: {CAMERA_FRAME}\n    diagnostics_period_s: 0.2\n{extra}"
+        );
+        let path = self.path("params.yaml");
+        std::fs::write(&path, text).expect("write params");
+        path
+    }
+}
+
+struct Running {
+    _turn: std::sync::MutexGuard<'static, ()>,
+    node: Child,
+    peer: Child,
+    lines: mpsc::Receiver<String>,
+    log: PathBuf,
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.peer.kill();
+        let _ = self.node.kill();
+        let _ = self.peer.wait();
+        let _ = self.node.wait();
+    }
+}
+
+/// One node test at a time: each runs a model and a DDS peer, and the timing checks need the
+/// CPU they measure.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Starts the peer, waits for its `READY` (tf_static published), then starts the node.
+fn start(
+    py: &str,
+    fx: &Fixture,
+    scenario: &str,
+    domain: u16,
+    spec: &Path,
+    params: &Path,
+) -> Running {
+    let turn = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut peer = Command::new(py)
+        .args([PEER, scenario, spec.to_str().expect("utf-8")])
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawn the python peer");
+    let stdout = peer.stdout.take().expect("peer stdout");
+    let (tx, lines) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let ready = lines
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the peer did not print READY in 30 s");
+    assert_eq!(ready, "READY", "peer said {ready:?}");
+    let log = fx.path("node.log");
+    let node = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["node", "--params-file", params.to_str().expect("utf-8")])
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).expect("node log"))
+        .spawn()
+        .expect("spawn bevheight node");
+    Running {
+        _turn: turn,
+        node,
+        peer,
+        lines,
+        log,
+    }
+}
+
+impl Running {
+    /// The peer's result, then a SIGTERM to the node, which must exit cleanly.
+    fn finish(mut self, timeout: Duration) -> Value {
+        let line = self.lines.recv_timeout(timeout).unwrap_or_else(|_| {
+            panic!(
+                "no result from the peer in {timeout:?}; node log:\n{}",
+                std::fs::read_to_string(&self.log).unwrap_or_default()
+            )
+        });
+        let result: Value =
+            serde_json::from_str(&line).unwrap_or_else(|e| panic!("peer printed {line:?}: {e}"));
+        let pid = self.node.id().to_string();
+        let status = Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .expect("kill -TERM");
+        assert!(status.success());
+        let t0 = Instant::now();
+        let exit = loop {
+            if let Some(s) = self.node.try_wait().expect("wait node") {
+                break s;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(10),
+                "the node did not stop within 10 s of SIGTERM"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        let log = std::fs::read_to_string(&self.log).unwrap_or_default();
+        assert!(
+            exit.success(),
+            "node exit {exit:?} after SIGTERM; log:\n{log}"
+        );
+        assert!(log.contains("SIGTERM, shutting down"), "log:\n{log}");
+        result
+    }
+}
+
+/// What `bevheight detect` gives for an image file with the sample calibration.
+fn bevheight_detect(image: &Path) -> Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args([
+            "detect",
+            image.to_str().expect("utf-8"),
+            "--calib",
+            CALIB,
+            "--model",
+            PRESET,
+        ])
+        .args(["--weights", WEIGHTS])
+        .output()
+        .expect("run bevheight detect");
+    assert!(
+        out.status.success(),
+        "bevheight detect failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("detect JSON")
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+/// Boxes from the wire equal `bevheight detect`'s: same count and order, class, score,
+/// geometric centre, size and yaw (the node's extrinsics came through TF, so allow float noise).
+fn assert_same_boxes(wire: &Value, reference: &Value, what: &str) {
+    let (w, r) = (
+        wire["boxes"].as_array().expect("wire boxes"),
+        reference["boxes"].as_array().expect("reference boxes"),
+    );
+    assert!(!r.is_empty(), "{what}: the reference has boxes to compare");
+    assert_eq!(w.len(), r.len(), "{what}: box count");
+    for (i, (a, b)) in w.iter().zip(r).enumerate() {
+        assert_eq!(a["class"], b["class"], "{what} box {i}: class");
+        assert!(
+            (f(&a["score"]) - f(&b["score"])).abs() < 1e-5,
+            "{what} box {i}: score {a} vs {b}"
+        );
+        for k in 0..3 {
+            assert!(
+                (f(&a["centre"][k]) - f(&b["centre"][k])).abs() < 1e-3,
+                "{what} box {i}: centre {a} vs {b}"
+            );
+            assert!(
+                (f(&a["size"][k]) - f(&b["size"][k])).abs() < 1e-4,
+                "{what} box {i}: size {a} vs {b}"
+            );
+        }
+        let dyaw = (f(&a["yaw"]) - f(&b["yaw"])).rem_euclid(std::f64::consts::TAU);
+        assert!(
+            dyaw.min(std::f64::consts::TAU - dyaw) < 1e-4,
+            "{what} box {i}: yaw {a} vs {b}"
+        );
+        assert_eq!(
+            a["quat_xy"],
+            json!([0.0, 0.0]),
+            "{what} box {i}: rotation about +z only"
+        );
+        assert_eq!(a["id"], json!(i.to_string()));
+    }
+}
+
+fn diag<'a>(all: &'a Value, suffix: &str) -> &'a Value {
+    let map = all.as_object().expect("diagnostics map");
+    map.iter()
+        .find(|(k, _)| k.ends_with(suffix))
+        .map(|(_, v)| v)
+        .unwrap_or_else(|| panic!("no diagnostics status ending {suffix:?} in {all}"))
+}
+
+fn count(d: &Value, key: &str) -> u64 {
+    d[key].as_str().and_then(|s| s.parse().ok()).unwrap_or(0)
+}
+
+#[test]
+fn detections_from_rclpy_images_equal_bevheight_detect() {
+    let Some(py) = python() else { return };
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({"markers": true}));
+    let params = fx.params("    score_threshold: 0.0\n");
+    let run = start(&py, &fx, "detect", 61, &spec, &params);
+    let r = run.finish(Duration::from_secs(120));
+
+    let png = fx.path("image.png");
+    fx.rgb.save(&png).expect("png");
+    let raw = &r["raw"];
+    let det = &raw["detection"];
+    assert!(det.is_object(), "no detection for the raw image: {r}");
+    assert_eq!(
+        det["stamp_ns"], raw["stamp_ns"],
+        "header stamp = image stamp"
+    );
+    assert_eq!(det["frame_id"], "road", "header frame = road_frame");
+    assert_same_boxes(det, &bevheight_detect(&png), "bgr8 Image");
+
+    let jpeg = &r["jpeg"];
+    assert!(
+        jpeg["detection"].is_object(),
+        "no detection for the JPEG: {r}"
+    );
+    assert_eq!(jpeg["detection"]["stamp_ns"], jpeg["stamp_ns"]);
+    assert_same_boxes(
+        &jpeg["detection"],
+        &bevheight_detect(&fx.path("image.jpg")),
+        "JPEG",
+    );
+
+    let labels = &r["labels"];
+    assert_eq!(
+        labels["classes"].as_array().map(Vec::len),
+        Some(10),
+        "label_info {labels}"
+    );
+    assert_eq!(labels["ids"][0], 0);
+    let markers = r["markers"].as_array().expect("markers");
+    assert!(!markers.is_empty(), "a MarkerArray subscriber gets markers");
+    assert_eq!(markers[0]["first_action"], 3, "DELETEALL first");
+    assert_eq!(markers[0]["frame_id"], "road");
+    let d = diag(&r["diagnostics"], ": camera");
+    assert_eq!(d["intrinsics_source"], "camera_info");
+    assert_eq!(d["extrinsics_source"], "tf");
+    assert!(count(d, "frames_processed") >= 2, "{d}");
+    assert!(
+        d["latency_p50_ms"].as_str().is_some_and(|s| s != "n/a"),
+        "{d}"
+    );
+}
+
+const TINY: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/config/models/bevheight_tiny_random.yaml"
+);
+
+/// Node parameters with the tiny random-weight model (fast; its boxes mean nothing).
+fn tiny_params(fx: &Fixture, extra: &str) -> PathBuf {
+    let text = format!(
+        "/**:\n  ros__parameters:\n    model:\n      preset: {TINY}\n      random_weights: true\n    \
+         road_frame: road\n    camera_frame: {CAMERA_FRAME}\n    diagnostics_period_s: 0.2\n{extra}"
+    );
+    let path = fx.path("params.yaml");
+    std::fs::write(&path, text).expect("write params");
+    path
+}
+
+fn refused_with(results: &Value, needle: &str, what: &str) {
+    let r = &results[0];
+    assert_eq!(r["successful"], false, "{what} must be refused: {results}");
+    let reason = r["reason"].as_str().unwrap_or_default();
+    assert!(
+        reason.to_lowercase().contains(needle),
+        "{what}: reason {reason:?} should mention {needle:?}"
+    );
+}
+
+#[test]
+fn parameter_sets_change_the_generation_and_invalid_poses_are_refused() {
+    let Some(py) = python() else { return };
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({"new_pitch": 14.0}));
+    let params = tiny_params(&fx, "");
+    let r = start(&py, &fx, "params", 62, &spec, &params).finish(Duration::from_secs(120));
+
+    assert_eq!(r["first"]["ok"], true, "{r}");
+    assert_eq!(r["valid"][0]["successful"], true, "pitch 14° accepted: {r}");
+    let (g0, g1) = (
+        r["generation_before"].as_u64(),
+        r["generation_after"].as_u64(),
+    );
+    assert!(g0.is_some() && g1 > g0, "generation {g0:?} → {g1:?}");
+    assert_eq!(
+        r["second"]["generation"].as_u64(),
+        g1,
+        "a later detection uses the new geometry: {r}"
+    );
+    let inv = &r["invalid"];
+    refused_with(&inv["pitch_out_of_range"], "pitch", "pitch 170°");
+    refused_with(&inv["below_plane"], "camera.pose.z", "z = −2 m");
+    refused_with(&inv["wrong_type"], "type", "a string pitch");
+    refused_with(&inv["fixed"], "fixed", "score_threshold at run time");
+    assert_eq!(
+        r["generation_end"].as_u64(),
+        g1,
+        "refusals keep the calibration"
+    );
+    let d = &r["diagnostics"];
+    assert_eq!(d["extrinsics_source"], "parameters", "{d}");
+}
+
+#[test]
+fn calibration_changes_at_20_hz_never_mix_or_lose_frames() {
+    let Some(py) = python() else { return };
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({
+        "image_hz": 10.0, "param_hz": 20.0, "seconds": 4.0,
+        "pitches": [12.0, 12.5, 13.0, 12.5],
+    }));
+    let params = tiny_params(&fx, "");
+    let r = start(&py, &fx, "stream", 63, &spec, &params).finish(Duration::from_secs(120));
+
+    let sets = r["param_sets"].as_u64().unwrap_or(0);
+    assert!(sets >= 40, "about 80 parameter sets in 4 s: {sets}");
+    assert_eq!(
+        r["param_answered"].as_u64(),
+        Some(sets),
+        "every set answered"
+    );
+    assert_eq!(r["param_ok"].as_u64(), Some(sets), "every set accepted");
+    let (before, after) = (&r["before"], &r["diagnostics"]);
+    let delta = |k: &str| count(after, k) - count(before, k);
+    // Every frame received during the stream was processed or replaced by a newer frame; none
+    // waited for or was dropped by a rebuild.
+    assert_eq!(delta("dropped.waiting_for_calibration"), 0, "{after}");
+    assert_eq!(delta("dropped.detector_error"), 0, "{after}");
+    // Over the whole run (a frame may be in flight at the `before` snapshot).
+    assert_eq!(
+        count(after, "frames_received"),
+        count(after, "frames_processed")
+            + count(after, "dropped.superseded")
+            + count(after, "dropped.waiting_for_calibration"),
+        "before {before}\nafter {after}"
+    );
+    // The rate rclpy reaches with 6 MB frames depends on the machine; the checks above hold
+    // at any rate, this one only asks for a real stream.
+    assert!(
+        delta("frames_received") >= 10,
+        "a stream of frames: {after}"
+    );
+    // One generation per output stamp, and the generation moved during the stream.
+    let mut per_stamp = std::collections::BTreeMap::new();
+    for pair in after["recent_outputs"]
+        .as_str()
+        .unwrap_or_default()
+        .split(',')
+    {
+        let (s, g) = pair.split_once(':').expect("stamp:generation");
+        let prev = per_stamp.insert(s.to_owned(), g.to_owned());
+        assert!(prev.is_none(), "stamp {s} output twice");
+    }
+    let gens: std::collections::BTreeSet<_> = per_stamp.values().collect();
+    assert!(
+        gens.len() >= 2,
+        "outputs span several generations: {gens:?}"
+    );
+    let sent: std::collections::BTreeSet<i64> = r["sent"]
+        .as_array()
+        .expect("sent")
+        .iter()
+        .filter_map(Value::as_i64)
+        .collect();
+    let received = r["received"].as_array().expect("received");
+    assert!(received.len() >= 2, "{r}");
+    for d in received {
+        assert!(sent.contains(&d["stamp_ns"].as_i64().unwrap_or(-1)));
+    }
+}
+
+#[test]
+fn a_publisher_faster_than_the_model_gets_bounded_latency_and_counted_drops() {
+    let Some(py) = python() else { return };
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({
+        "image_hz": 25.0, "param_hz": 0.0, "seconds": 4.0, "pitches": [12.0],
+        "reliable_publisher": false,
+    }));
+    let params = tiny_params(&fx, "");
+    let r = start(&py, &fx, "stream", 64, &spec, &params).finish(Duration::from_secs(120));
+
+    let (before, after) = (&r["before"], &r["diagnostics"]);
+    let delta = |k: &str| count(after, k) - count(before, k);
+    let (got, done, superseded) = (
+        delta("frames_received"),
+        delta("frames_processed"),
+        delta("dropped.superseded"),
+    );
+    let sent = r["sent"].as_array().map_or(0, Vec::len);
+    assert!(
+        got >= 8,
+        "a best-effort reader takes the stream: {got} of {sent} frames"
+    );
+    assert!(superseded > 0 && done < got, "the model is slower: {after}");
+    assert_eq!(
+        count(after, "frames_received"),
+        count(after, "frames_processed")
+            + count(after, "dropped.superseded")
+            + count(after, "dropped.waiting_for_calibration"),
+        "every frame processed or counted: {after}"
+    );
+    let received = r["received"].as_array().expect("received");
+    let latencies: Vec<f64> = received
+        .iter()
+        .map(|d| (f(&d["recv_ns"]) - f(&d["stamp_ns"])) / 1e6)
+        .collect();
+    assert!(latencies.len() >= 2, "{r}");
+    // No backlog: the newest frame wins, so latency stays near one inference, not growing.
+    let p50: f64 = after["latency_p50_ms"]
+        .as_str()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(f64::NAN);
+    let worst = latencies.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        worst < 4.0 * p50.max(250.0),
+        "latencies {latencies:?} vs p50 {p50} ms"
+    );
+    eprintln!(
+        "best-effort 1080p bgr8 at up to 25 Hz: {sent} sent, {got} received, {done} processed, \
+         {superseded} superseded, latency p50 {p50} ms, worst {worst:.0} ms"
+    );
+}
+
+#[test]
+fn malformed_inputs_are_counted_and_the_node_keeps_running() {
+    let Some(py) = python() else { return };
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({}));
+    let params = tiny_params(&fx, "");
+    let r = start(&py, &fx, "malformed", 65, &spec, &params).finish(Duration::from_secs(120));
+
+    assert_eq!(r["first"], true, "{r}");
+    assert_eq!(
+        r["after"], true,
+        "still detecting after the bad inputs: {r}"
+    );
+    let cam = diag(&r["diagnostics"], ": camera");
+    let shared = diag(&r["diagnostics"], ": tf and parameters");
+    let mut seen = 0;
+    for key in [
+        "malformed.step_too_small",
+        "malformed.unknown_encoding",
+        "malformed.data_too_short",
+        "malformed.zero_size",
+        "malformed.truncated_compressed",
+        "malformed.format_mismatch",
+        "malformed.corrupt_compressed",
+        "malformed.unsupported_format",
+        "malformed.empty_data",
+        "malformed.camera_info_uncalibrated",
+        "malformed.camera_info_k_not_finite",
+    ] {
+        assert!(count(cam, key) >= 1, "{key} counted: {cam}");
+        seen += 1;
+    }
+    for key in [
+        "malformed.tf_not_finite",
+        "malformed.tf_non_unit_quaternion",
+        "malformed.tf_empty_frame_id",
+        "malformed.tf_self_transform",
+    ] {
+        assert!(count(shared, key) >= 1, "{key} counted: {shared}");
+        seen += 1;
+    }
+    assert_eq!(r["params"]["pitch_nan"][0]["successful"], false, "{r}");
+    refused_with(&r["params"]["pitch_range"], "pitch", "pitch 120°");
+    assert_eq!(count(shared, "malformed.parameter_refused"), 2, "{shared}");
+    seen += 2;
+    assert!(seen >= 17);
+}
