@@ -19,6 +19,8 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 30)]
         iterations: usize,
     },
+    /// Ingest latency and delivered rate of 1080p frames from rclpy into the node.
+    RosIngest(super::bench_ros::RosIngestArgs),
 }
 
 /// Runs a bench subcommand.
@@ -28,6 +30,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             bench_geometry(iterations.max(1));
             Ok(ExitCode::SUCCESS)
         }
+        BenchCommand::RosIngest(args) => super::bench_ros::run(&args),
     }
 }
 

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod bench;
+pub mod bench_ros;
 pub mod calib;
 pub mod detect;
 pub mod eval;

@@ -68,6 +68,8 @@ pub struct Camera {
     pub recent: Mutex<VecDeque<(i64, u64)>>,
     /// The optical frame used for TF: configured, else learned from the first image.
     pub camera_frame: Mutex<Option<String>>,
+    /// Recent ingest latencies (header stamp → decoded frame in the slot), nanoseconds.
+    ingest: Mutex<VecDeque<i64>>,
     wake: Arc<Wake>,
 }
 
@@ -88,6 +90,7 @@ impl Camera {
             diagnostics: Mutex::new(Diagnostics::new(5_000_000_000, 200)),
             recent: Mutex::new(VecDeque::new()),
             camera_frame,
+            ingest: Mutex::new(VecDeque::new()),
             wake,
         }
     }
@@ -169,6 +172,13 @@ impl Camera {
             }
         }
         self.update_from_tf(&lock(tf), road_frame, frame.stamp_ns);
+        {
+            let mut ingest = lock(&self.ingest);
+            ingest.push_back(now_ns() - frame.stamp_ns);
+            while ingest.len() > 200 {
+                ingest.pop_front();
+            }
+        }
         // A superseded or out-of-order frame is counted by the slot itself.
         let _ = self.slot.put(frame.stamp_ns, frame);
         self.wake.notify();
@@ -195,6 +205,20 @@ impl Camera {
         d.set_calibration(self.store.status());
         let mut report = d.report(now_ns);
         drop(d);
+        let mut ingest: Vec<i64> = lock(&self.ingest).iter().copied().collect();
+        ingest.sort_unstable();
+        for (key, q) in [
+            ("ingest_latency_p50_ms", 0.5),
+            ("ingest_latency_p95_ms", 0.95),
+        ] {
+            let v = if ingest.is_empty() {
+                "n/a".to_owned()
+            } else {
+                let i = ((ingest.len() - 1) as f64 * q).round() as usize;
+                format!("{:.1}", ingest[i] as f64 / 1e6)
+            };
+            report.values.push((key.into(), v));
+        }
         let recent = lock(&self.recent);
         let pairs: Vec<String> = recent.iter().map(|(s, g)| format!("{s}:{g}")).collect();
         report

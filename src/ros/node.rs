@@ -241,13 +241,16 @@ fn from_param(v: &ParamValue) -> ParameterValue {
     }
 }
 
+/// ros2-client's parameter validator callback.
+type Validator = Box<dyn Fn(&str, &ParameterValue) -> Result<(), String> + Send + Sync>;
+
 /// The parameter validator: `camera.pose.*` sets go to the camera's store (refused with its
 /// reason, the old calibration staying in force); everything else is fixed at start.
 fn validator(
     cameras: Vec<(CameraConfig, Arc<CalibrationStore>)>,
     started: Arc<AtomicBool>,
     tf_diag: Arc<Mutex<SharedInputs>>,
-) -> Box<dyn Fn(&str, &ParameterValue) -> Result<(), String> + Send + Sync> {
+) -> Validator {
     Box::new(move |name, value| {
         if !started.load(Ordering::SeqCst) {
             return Ok(()); // start-up values were applied (and validated) already

@@ -493,7 +493,7 @@ fn a_publisher_faster_than_the_model_gets_bounded_latency_and_counted_drops() {
     let fx = Fixture::new();
     let spec = fx.spec(json!({
         "image_hz": 25.0, "param_hz": 0.0, "seconds": 4.0, "pitches": [12.0],
-        "reliable_publisher": false,
+        "reliable_publisher": false, "kind": "jpeg",
     }));
     let params = tiny_params(&fx, "");
     let r = start(&py, &fx, "stream", 64, &spec, &params).finish(Duration::from_secs(120));
@@ -535,7 +535,7 @@ fn a_publisher_faster_than_the_model_gets_bounded_latency_and_counted_drops() {
         "latencies {latencies:?} vs p50 {p50} ms"
     );
     eprintln!(
-        "best-effort 1080p bgr8 at up to 25 Hz: {sent} sent, {got} received, {done} processed, \
+        "best-effort 1080p JPEG at up to 25 Hz: {sent} sent, {got} received, {done} processed, \
          {superseded} superseded, latency p50 {p50} ms, worst {worst:.0} ms"
     );
 }
@@ -586,4 +586,43 @@ fn malformed_inputs_are_counted_and_the_node_keeps_running() {
     assert_eq!(count(shared, "malformed.parameter_refused"), 2, "{shared}");
     seen += 2;
     assert!(seen >= 17);
+}
+
+#[test]
+fn several_cameras_share_one_model_with_their_own_topics() {
+    let Some(py) = python() else { return };
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({"topic_prefix": "east/", "diag_suffix": ": east", "timeout_s": 40}));
+    let params = tiny_params(
+        &fx,
+        "    cameras: [west, east]\n    west: {camera_frame: west_optical}\n",
+    );
+    let r = start(&py, &fx, "detect", 66, &spec, &params).finish(Duration::from_secs(150));
+
+    let det = &r["raw"]["detection"];
+    assert!(det.is_object(), "east/detections for east/image: {r}");
+    assert_eq!(det["stamp_ns"], r["raw"]["stamp_ns"]);
+    assert!(
+        r["jpeg"]["detection"].is_object(),
+        "east/image/compressed: {r}"
+    );
+    assert_eq!(
+        r["labels"]["classes"],
+        json!(["car", "pedestrian", "cyclist"])
+    );
+    let east = diag(&r["diagnostics"], ": east");
+    let west = diag(&r["diagnostics"], ": west");
+    assert!(count(east, "frames_processed") >= 2, "{east}");
+    assert_eq!(east["extrinsics_source"], "tf", "{east}");
+    assert_eq!(
+        count(west, "frames_received"),
+        0,
+        "west got none of east's frames: {west}"
+    );
+    assert!(
+        west["waiting_for"]
+            .as_str()
+            .is_some_and(|w| w.contains("intrinsics")),
+        "{west}"
+    );
 }
