@@ -1,6 +1,8 @@
 //! One camera of the node: its calibration store, newest-wins slot, diagnostics and the
-//! handlers its subscriptions call. Handlers run on the DDS executor threads and never run
-//! the network; they decode, validate, count and hand the frame to the slot.
+//! handlers its subscriptions call. Handlers run on the DDS executor threads: they check the
+//! header, update TF extrinsics and put the message, still encoded, in the slot. The inference
+//! thread decodes only the frame it takes, so a frame replaced by a newer one costs no decode
+//! (1080p JPEG decoding is tens of milliseconds) and no decode backlog can form.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
@@ -9,11 +11,12 @@ use tracing::{debug, info};
 
 use super::config::CameraConfig;
 use super::convert;
-use crate::frame::Frame;
+use crate::frame::{Frame, stamp_ns};
 use crate::live::{
     CalibrationStore, DiagnosticReport, Diagnostics, LatestSlot, Rejection, TfBuffer, Update,
 };
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage, Image};
+use crate::msgs::std_msgs::Header;
 
 /// How many `(stamp, generation)` pairs of recent outputs diagnostics reports.
 pub const RECENT_OUTPUTS: usize = 64;
@@ -54,6 +57,25 @@ impl Wake {
     }
 }
 
+/// An image message waiting in the slot, not decoded yet.
+#[derive(Debug)]
+pub enum Pending {
+    /// A `sensor_msgs/Image`.
+    Raw(Image),
+    /// A `sensor_msgs/CompressedImage`.
+    Compressed(CompressedImage),
+}
+
+impl Pending {
+    /// Decodes it into a frame; defects are refused with their cause.
+    pub fn decode(&self) -> Result<Frame, Rejection> {
+        match self {
+            Self::Raw(m) => convert::image_to_frame(m),
+            Self::Compressed(m) => convert::compressed_to_frame(m),
+        }
+    }
+}
+
 /// Runtime state of one camera.
 pub struct Camera {
     /// Its configuration.
@@ -61,14 +83,14 @@ pub struct Camera {
     /// Its calibration.
     pub store: Arc<CalibrationStore>,
     /// Newest frame waiting for inference.
-    pub slot: LatestSlot<Frame>,
+    pub slot: LatestSlot<Pending>,
     /// Its health counters.
     pub diagnostics: Mutex<Diagnostics>,
     /// `(stamp_ns, generation)` of recent outputs, newest last.
     pub recent: Mutex<VecDeque<(i64, u64)>>,
     /// The optical frame used for TF: configured, else learned from the first image.
     pub camera_frame: Mutex<Option<String>>,
-    /// Recent ingest latencies (header stamp → decoded frame in the slot), nanoseconds.
+    /// Recent ingest latencies (header stamp → message in the node), nanoseconds.
     ingest: Mutex<VecDeque<i64>>,
     wake: Arc<Wake>,
 }
@@ -102,21 +124,21 @@ impl Camera {
     }
 
     /// `image` callback.
-    pub fn on_image(&self, msg: &Image, tf: &Mutex<TfBuffer>, road_frame: &str) {
-        lock(&self.diagnostics).record_input(now_ns());
-        match convert::image_to_frame(msg) {
-            Ok(frame) => self.accept(frame, tf, road_frame),
-            Err(r) => self.refuse(&r),
-        }
+    pub fn on_image(&self, msg: Image, tf: &Mutex<TfBuffer>, road_frame: &str) {
+        let header = msg.header.clone();
+        self.offer(&header, "image", Pending::Raw(msg), tf, road_frame);
     }
 
     /// `image/compressed` callback.
-    pub fn on_compressed(&self, msg: &CompressedImage, tf: &Mutex<TfBuffer>, road_frame: &str) {
-        lock(&self.diagnostics).record_input(now_ns());
-        match convert::compressed_to_frame(msg) {
-            Ok(frame) => self.accept(frame, tf, road_frame),
-            Err(r) => self.refuse(&r),
-        }
+    pub fn on_compressed(&self, msg: CompressedImage, tf: &Mutex<TfBuffer>, road_frame: &str) {
+        let header = msg.header.clone();
+        self.offer(
+            &header,
+            "image/compressed",
+            Pending::Compressed(msg),
+            tf,
+            road_frame,
+        );
     }
 
     /// `camera_info` callback: intrinsics into the store (unchanged ones cost nothing).
@@ -159,28 +181,47 @@ impl Camera {
         }
     }
 
-    fn accept(&self, frame: Frame, tf: &Mutex<TfBuffer>, road_frame: &str) {
+    fn offer(
+        &self,
+        header: &Header,
+        topic: &str,
+        pending: Pending,
+        tf: &Mutex<TfBuffer>,
+        road_frame: &str,
+    ) {
+        let now = now_ns();
+        lock(&self.diagnostics).record_input(now);
+        let Some(stamp) = stamp_ns(header.stamp.sec, header.stamp.nanosec) else {
+            self.refuse(&Rejection::new(
+                "bad_stamp",
+                format!(
+                    "{topic}: header.stamp.nanosec {} must be < 1e9",
+                    header.stamp.nanosec
+                ),
+            ));
+            return;
+        };
         {
             let mut known = lock(&self.camera_frame);
-            if known.is_none() && !frame.frame_id.is_empty() {
+            if known.is_none() && !header.frame_id.is_empty() {
                 info!(
                     "{}: camera frame {:?} (from the image header)",
                     self.config.label(),
-                    frame.frame_id
+                    header.frame_id
                 );
-                *known = Some(frame.frame_id.clone());
+                *known = Some(header.frame_id.clone());
             }
         }
-        self.update_from_tf(&lock(tf), road_frame, frame.stamp_ns);
+        self.update_from_tf(&lock(tf), road_frame, stamp);
         {
             let mut ingest = lock(&self.ingest);
-            ingest.push_back(now_ns() - frame.stamp_ns);
+            ingest.push_back(now - stamp);
             while ingest.len() > 200 {
                 ingest.pop_front();
             }
         }
         // A superseded or out-of-order frame is counted by the slot itself.
-        let _ = self.slot.put(frame.stamp_ns, frame);
+        let _ = self.slot.put(stamp, pending);
         self.wake.notify();
     }
 

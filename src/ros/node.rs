@@ -2,7 +2,7 @@
 //! inference thread and shutdown.
 //!
 //! Threads: a tokio runtime runs the ros2-client spinner (discovery, parameter services), one
-//! task per subscription (decode, validate, hand to the camera's slot) and the diagnostics
+//! task per subscription (check, hand to the camera's slot) and the diagnostics
 //! timer. One inference thread serves every camera's newest frame with the one loaded model;
 //! each frame takes the camera's geometry snapshot current when it starts and keeps it to the
 //! end. Rebuilds run on each store's own worker thread.
@@ -518,7 +518,7 @@ pub fn run(
             futures::pin_mut!(stream);
             while let Some(m) = stream.next().await {
                 match m {
-                    Ok((msg, _)) => c.on_image(&msg, &t, &r),
+                    Ok((msg, _)) => c.on_image(msg, &t, &r),
                     Err(e) => c.refuse(&Rejection::new("image_undecodable", format!("{e:?}"))),
                 }
             }
@@ -529,7 +529,7 @@ pub fn run(
             futures::pin_mut!(stream);
             while let Some(m) = stream.next().await {
                 match m {
-                    Ok((msg, _)) => c.on_compressed(&msg, &t, &r),
+                    Ok((msg, _)) => c.on_compressed(msg, &t, &r),
                     Err(e) => c.refuse(&Rejection::new("compressed_undecodable", format!("{e:?}"))),
                 }
             }
@@ -659,11 +659,18 @@ fn inference_loop(
         for k in 0..cams.len() {
             let i = (next + k) % cams.len();
             let (cam, pubs) = (&cams[i], &pubs[i]);
-            let Some((stamp, frame)) = cam.slot.try_take(now_ns()) else {
+            let Some((stamp, pending)) = cam.slot.try_take(now_ns()) else {
                 continue;
             };
             worked = true;
             next = i + 1;
+            let frame = match pending.decode() {
+                Ok(frame) => frame,
+                Err(r) => {
+                    cam.refuse(&r);
+                    continue;
+                }
+            };
             let Some(geometry) = cam.store.current() else {
                 lock(&cam.diagnostics).record_drop("waiting_for_calibration");
                 continue;

@@ -375,6 +375,19 @@ fn tiny_params(fx: &Fixture, extra: &str) -> PathBuf {
     path
 }
 
+/// Every received frame was processed or counted as replaced (newest wins) or as arriving
+/// before the first calibration; at most one (the one being inferred) is still in flight.
+fn assert_accounted(d: &Value) {
+    let got = count(d, "frames_received");
+    let accounted = count(d, "frames_processed")
+        + count(d, "dropped.superseded")
+        + count(d, "dropped.waiting_for_calibration");
+    assert!(
+        accounted <= got && got <= accounted + 1,
+        "{got} received, {accounted} processed or counted: {d}"
+    );
+}
+
 fn refused_with(results: &Value, needle: &str, what: &str) {
     let r = &results[0];
     assert_eq!(r["successful"], false, "{what} must be refused: {results}");
@@ -444,14 +457,8 @@ fn calibration_changes_at_20_hz_never_mix_or_lose_frames() {
     // waited for or was dropped by a rebuild.
     assert_eq!(delta("dropped.waiting_for_calibration"), 0, "{after}");
     assert_eq!(delta("dropped.detector_error"), 0, "{after}");
-    // Over the whole run (a frame may be in flight at the `before` snapshot).
-    assert_eq!(
-        count(after, "frames_received"),
-        count(after, "frames_processed")
-            + count(after, "dropped.superseded")
-            + count(after, "dropped.waiting_for_calibration"),
-        "before {before}\nafter {after}"
-    );
+    // Over the whole run: at most the one frame being inferred is unaccounted for.
+    assert_accounted(after);
     // The rate rclpy reaches with 6 MB frames depends on the machine; the checks above hold
     // at any rate, this one only asks for a real stream.
     assert!(
@@ -511,13 +518,7 @@ fn a_publisher_faster_than_the_model_gets_bounded_latency_and_counted_drops() {
         "a best-effort reader takes the stream: {got} of {sent} frames"
     );
     assert!(superseded > 0 && done < got, "the model is slower: {after}");
-    assert_eq!(
-        count(after, "frames_received"),
-        count(after, "frames_processed")
-            + count(after, "dropped.superseded")
-            + count(after, "dropped.waiting_for_calibration"),
-        "every frame processed or counted: {after}"
-    );
+    assert_accounted(after);
     let received = r["received"].as_array().expect("received");
     let latencies: Vec<f64> = received
         .iter()

@@ -496,7 +496,13 @@ def scenario_malformed(p, spec):
     out = {"first": det is not None}
     good = p.image
 
-    def raw(**kw):
+    def counted(cause):
+        # Frames are decoded when inference takes them (a newer frame replaces an undecoded
+        # one), so wait until this one was taken and refused before sending the next.
+        key = "malformed." + cause
+        p.wait_diag(lambda v: int(v.get(key, "0")) >= 1, 15)
+
+    def raw(cause, **kw):
         m = Image()
         m.header.frame_id = good.header.frame_id
         set_stamp(m.header, p.next_stamp())
@@ -505,25 +511,25 @@ def scenario_malformed(p, spec):
         for k, v in kw.items():
             setattr(m, k, v)
         p.image_pub.publish(m)
-        p.spin(0.15)
+        counted(cause)
 
-    raw(encoding="bgr8", width=4, height=2, step=6, data=bytes(24))  # wrong step
-    raw(encoding="yuv422_yuy2", width=4, height=2, step=8, data=bytes(16))  # unknown encoding
-    raw(encoding="bgr8", width=1920, height=1080, step=5760, data=bytes(1000))  # truncated data
-    raw(encoding="rgb8", width=0, height=0, step=0, data=b"")  # zero size
+    raw("step_too_small", encoding="bgr8", width=4, height=2, step=6, data=bytes(24))
+    raw("unknown_encoding", encoding="yuv422_yuy2", width=4, height=2, step=8, data=bytes(16))
+    raw("data_too_short", encoding="bgr8", width=1920, height=1080, step=5760, data=bytes(1000))
+    raw("zero_size", encoding="rgb8", width=0, height=0, step=0, data=b"")
     m = CompressedImage()
     m.header.frame_id = good.header.frame_id
-    for fmt, data in [
-        ("jpeg", p.jpeg.data[: len(p.jpeg.data) // 3]),  # truncated JPEG
-        ("jpeg", b"\x00" * 64),  # not a JPEG
-        ("tiff", b"II*\x00" + b"\x00" * 60),  # unsupported format
-        ("png", p.jpeg.data),  # JPEG data labelled PNG
-        ("jpeg", b""),  # empty
+    for cause, fmt, data in [
+        ("truncated_compressed", "jpeg", p.jpeg.data[: len(p.jpeg.data) // 3]),
+        ("corrupt_compressed", "jpeg", b"\x00" * 64),
+        ("unsupported_format", "tiff", b"II*\x00" + b"\x00" * 60),
+        ("format_mismatch", "png", p.jpeg.data),
+        ("empty_data", "jpeg", b""),
     ]:
         set_stamp(m.header, p.next_stamp())
         m.format, m.data = fmt, data
         p.jpeg_pub.publish(m)
-        p.spin(0.15)
+        counted(cause)
     info = CameraInfo()
     info.header.frame_id = good.header.frame_id
     info.width, info.height = good.width, good.height
