@@ -16,4 +16,5 @@ pub mod model;
 pub mod msgs;
 pub mod parity;
 pub mod replay;
+pub mod ros;
 pub mod viz;

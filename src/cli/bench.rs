@@ -66,6 +66,8 @@ pub enum BenchCommand {
         #[arg(long)]
         keep: bool,
     },
+    /// Ingest latency and delivered rate of 1080p frames from rclpy into the node.
+    RosIngest(super::bench_ros::RosIngestArgs),
 }
 
 /// Runs a bench subcommand.
@@ -93,6 +95,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             dir,
             keep,
         } => super::bench_bag::run(size_mb, repetitions, dir, keep),
+        BenchCommand::RosIngest(args) => super::bench_ros::run(&args),
     }
 }
 

@@ -6,12 +6,14 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod bench_bag;
+pub mod bench_ros;
 pub mod calib;
 pub mod convert;
 pub mod detect;
 pub mod eval;
 pub mod import;
 pub mod model_args;
+pub mod node;
 pub mod parity;
 pub mod preset;
 pub mod replay;
@@ -34,7 +36,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run the ROS 2 node.
-    Node(PendingArgs),
+    Node(crate::ros::NodeArgs),
     /// Detect 3D boxes in one image.
     Detect(detect::DetectArgs),
     /// Replay a rosbag2 through the detector.
@@ -73,10 +75,12 @@ pub struct PendingArgs {
     pub rest: Vec<String>,
 }
 
-/// Sets up `tracing` logs on stderr, filtered by `RUST_LOG` (default `info`).
+/// Sets up `tracing` logs on stderr, filtered by `RUST_LOG` (default `info`, with the DDS
+/// stack's own chatter at `warn`).
 pub fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -87,7 +91,7 @@ pub fn init_tracing() {
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let name = match cli.command {
         Command::Synth(args) => return synth::run(&args),
-        Command::Node(_) => "node",
+        Command::Node(args) => return node::run(&args),
         Command::Detect(args) => return detect::run(&args),
         Command::Replay(args) => return replay::run(args),
         Command::Eval(args) => return eval::run(args),

@@ -21,6 +21,7 @@ mod model_parity;
 mod py;
 mod replay_bag;
 mod resnet_bottleneck;
+mod ros_node;
 mod support;
 mod synth;
 mod tf_buffer;

@@ -1,0 +1,26 @@
+# bevheight node, one roadside camera. Load with
+#   bevheight node --params-file config/bevheight.param.yaml
+# or   ros2 run … --ros-args --params-file config/bevheight.param.yaml
+# Every parameter is listed in `src/ros/config.rs`; only camera.pose.* may change at run time.
+/**:
+  ros__parameters:
+    model:
+      preset: bevheight_r50_dair_102_128x128   # shipped name or a preset YAML path
+      weights: models/bevheight_r50_dair.bpk   # .bpk package, official .safetensors or .ckpt
+      backend: flex                            # flex (CPU); wgpu / cuda when built with them
+    road_frame: road              # boxes are published in this frame; TF lookups road ← camera
+    camera_frame: ""              # camera optical frame; empty = the image header's frame_id
+    score_threshold: 0.3
+    diagnostics_period_s: 1.0
+    max_frame_age_s: 0.0          # > 0: drop frames older than this when inference is free
+    image_reliability: best_effort  # best_effort matches every publisher; reliable only reliable ones
+    calibration:
+      file: calib/roadside_example.yaml   # start-up calibration (any calib/ format); "" = none
+      precedence:
+        intrinsics: [camera_info, file]
+        extrinsics: [parameters, tf, file]
+    # A start-up camera pose (all six or none; metres and degrees, positive pitch looks down).
+    # Leave it out to take the pose from TF or the calibration file; set single values at run
+    # time with `ros2 param set /bevheight camera.pose.pitch 12.5`.
+    # camera:
+    #   pose: {x: 0.35, y: -0.42, z: 6.1, roll: 1.3, pitch: 12.0, yaw: 2.0}
