@@ -13,3 +13,4 @@ pub mod geometry;
 pub mod live;
 pub mod model;
 pub mod msgs;
+pub mod train;

@@ -19,6 +19,22 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 30)]
         iterations: usize,
     },
+    /// Training-step time (forward, loss, backward, AdamW) of a preset on a DAIR-V2X-I folder,
+    /// e.g. the output of `bevheight synth`.
+    TrainStep {
+        /// Model preset name or YAML path.
+        #[arg(long, default_value = "bevheight_synth_tiny")]
+        preset: String,
+        /// DAIR-V2X-I folder.
+        #[arg(long)]
+        data: std::path::PathBuf,
+        /// Samples per step.
+        #[arg(long, default_value_t = 4)]
+        batch_size: usize,
+        /// Timed steps (after one warm-up step).
+        #[arg(long, default_value_t = 10)]
+        iterations: usize,
+    },
 }
 
 /// Runs a bench subcommand.
@@ -26,6 +42,15 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Geometry { iterations } => {
             bench_geometry(iterations.max(1));
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::TrainStep {
+            preset,
+            data,
+            batch_size,
+            iterations,
+        } => {
+            bench_train_step(&preset, &data, batch_size.max(1), iterations.max(1))?;
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -135,4 +160,58 @@ fn bench_geometry(iterations: usize) {
             median / target
         );
     }
+}
+
+fn bench_train_step(
+    preset: &str,
+    data: &std::path::Path,
+    batch_size: usize,
+    iterations: usize,
+) -> anyhow::Result<()> {
+    use crate::train::trainer::{StepContext, initial_model, load_samples, train_step};
+    use crate::train::{Split, TargetConfig, TrainOptions};
+    let cfg = super::train::resolve_preset(preset)?;
+    let targets = TargetConfig::from_model(&cfg)?;
+    let device = burn::tensor::Device::flex().autodiff();
+    let mut model = initial_model(&cfg, &TrainOptions::default(), &device)?;
+    let samples = load_samples(data, &cfg, &targets, Split::All, &device, false)?;
+    let mut optim = burn::optim::AdamWConfig::new().init();
+    let ctx = StepContext {
+        cfg: &cfg,
+        targets: &targets,
+        device: &device,
+        grad_clip: 5.0,
+    };
+    let batch = |i: usize| -> Vec<&crate::train::Sample> {
+        (0..batch_size)
+            .map(|k| &samples[(i * batch_size + k) % samples.len()])
+            .collect()
+    };
+    let mut times = Vec::with_capacity(iterations);
+    for i in 0..=iterations {
+        let start = Instant::now();
+        let (next, _) = train_step(model, &mut optim, &batch(i), 1e-4, &ctx)?;
+        model = next;
+        if i > 0 {
+            times.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let (median, p10, p90) = percentiles(times);
+    println!(
+        "bench train-step: {preset}, input {}×{}, BEV {}×{}, {} frames from {}",
+        cfg.input.width,
+        cfg.input.height,
+        cfg.grid.nx(),
+        cfg.grid.ny(),
+        samples.len(),
+        data.display()
+    );
+    println!("{iterations} timed steps after one warm-up (flex CPU backend)\n");
+    println!("| batch | median ms/step | p10 ms | p90 ms | samples/s (median) |");
+    println!("|---:|---:|---:|---:|---:|");
+    println!(
+        "| {batch_size} | {median:.0} | {p10:.0} | {p90:.0} | {:.2} |",
+        batch_size as f64 / (median / 1e3)
+    );
+    Ok(())
 }

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod calib;
 pub mod eval;
 pub mod synth;
+pub mod train;
 
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
@@ -38,7 +39,7 @@ pub enum Command {
     /// Generate synthetic roadside scenes.
     Synth(synth::SynthArgs),
     /// Train a model in burn.
-    Train(PendingArgs),
+    Train(train::TrainArgs),
     /// Import an official PyTorch checkpoint.
     Import(PendingArgs),
     /// Benchmarks that print a table.
@@ -78,7 +79,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Replay(_) => "replay",
         Command::Eval(args) => return eval::run(args),
         Command::Convert(_) => "convert",
-        Command::Train(_) => "train",
+        Command::Train(args) => return train::run(&args),
         Command::Import(_) => "import",
         Command::Bench(cmd) => return bench::run(cmd),
         Command::Calib(cmd) => return calib::run(cmd),

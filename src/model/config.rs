@@ -378,7 +378,7 @@ pub struct DecodeConfig {
 }
 
 /// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
-pub const PRESETS: [(&str, &str); 3] = [
+pub const PRESETS: [(&str, &str); 4] = [
     (
         "bevheight_golden_small",
         include_str!("../../config/models/bevheight_golden_small.yaml"),
@@ -390,6 +390,10 @@ pub const PRESETS: [(&str, &str); 3] = [
     (
         "bevheight_r101_dair_102_256x256",
         include_str!("../../config/models/bevheight_r101_dair_102_256x256.yaml"),
+    ),
+    (
+        "bevheight_synth_tiny",
+        include_str!("../../config/models/bevheight_synth_tiny.yaml"),
     ),
 ];
 

@@ -18,3 +18,4 @@ mod py;
 mod support;
 mod synth;
 mod tf_buffer;
+mod train_smoke;

@@ -1,0 +1,120 @@
+//! `bevheight train`: trains a preset on a DAIR-V2X-I folder (real or `bevheight synth`).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+
+use crate::model::ModelConfig;
+use crate::train::{Split, TrainOptions, train};
+
+/// Arguments of `bevheight train`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainArgs {
+    /// Model preset name (`config/models/NAME.yaml`, e.g. `bevheight_synth_tiny`) or a path to
+    /// a model YAML.
+    #[arg(long)]
+    pub preset: String,
+    /// DAIR-V2X-I folder (`image/`, `calib/`, `label/camera/`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Frames to train on.
+    #[arg(long, value_enum, default_value_t = Split::Train)]
+    pub split: Split,
+    /// Epochs in total (a resumed run continues up to this many).
+    #[arg(long, default_value_t = 20)]
+    pub epochs: usize,
+    /// Samples per optimiser step.
+    #[arg(long, default_value_t = 4)]
+    pub batch_size: usize,
+    /// Peak learning rate (warm-up, then cosine decay to 1 % of it).
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// AdamW weight decay (official 1e-7).
+    #[arg(long, default_value_t = 1e-7)]
+    pub weight_decay: f64,
+    /// Linear warm-up steps (at most a tenth of the run).
+    #[arg(long, default_value_t = 100)]
+    pub warmup_steps: usize,
+    /// Global gradient-norm limit (official 5).
+    #[arg(long, default_value_t = 5.0)]
+    pub grad_clip: f32,
+    /// Seed of the initial weights and the sample order.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder: `loss.csv` and `checkpoints/epoch-NNNN/`.
+    #[arg(long, default_value = "train-out")]
+    pub out: PathBuf,
+    /// Save a checkpoint every this many epochs (and after the last).
+    #[arg(long, default_value_t = 1)]
+    pub checkpoint_every: usize,
+    /// Resume from a checkpoint folder (model, optimiser, step).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Initial weights: a burn record (`.bpk`) or official weights (`.safetensors`, `.ckpt`).
+    #[arg(long)]
+    pub init: Option<PathBuf>,
+    /// Stop after this many optimiser steps in total.
+    #[arg(long)]
+    pub max_steps: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The model configuration named by `--preset`: a shipped preset name or a YAML file.
+///
+/// # Errors
+/// When the name is neither a preset nor a readable, valid YAML file.
+pub fn resolve_preset(preset: &str) -> Result<ModelConfig> {
+    if let Some(cfg) = ModelConfig::preset(preset) {
+        return Ok(cfg);
+    }
+    let path = PathBuf::from(preset);
+    if !path.is_file() {
+        let names: Vec<&str> = crate::model::config::PRESETS.iter().map(|p| p.0).collect();
+        bail!(
+            "--preset {preset}: neither a preset ({}) nor a YAML file",
+            names.join(", ")
+        );
+    }
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {preset}"))?;
+    ModelConfig::from_yaml(&text).with_context(|| format!("--preset {preset}"))
+}
+
+/// Runs the job.
+pub fn run(args: &TrainArgs) -> Result<ExitCode> {
+    let cfg = resolve_preset(&args.preset)?;
+    let opts = TrainOptions {
+        epochs: args.epochs,
+        batch_size: args.batch_size,
+        lr: args.lr,
+        weight_decay: args.weight_decay,
+        warmup_steps: args.warmup_steps,
+        grad_clip: args.grad_clip,
+        seed: args.seed,
+        split: args.split,
+        out: Some(args.out.clone()),
+        checkpoint_every: args.checkpoint_every,
+        resume: args.resume.clone(),
+        init: args.init.clone(),
+        max_steps: args.max_steps,
+        progress: !args.quiet,
+        ..TrainOptions::default()
+    };
+    let report = train(&cfg, &args.data, &opts)?;
+    let first = report.steps.first().map(|s| s.loss);
+    let last = report.steps.last().map(|s| s.loss);
+    tracing::info!(
+        samples = report.num_samples,
+        steps = report.steps.len(),
+        first_loss = first,
+        last_loss = last,
+        "done; last checkpoint {}",
+        report
+            .last_checkpoint
+            .as_ref()
+            .map_or("none".into(), |p| p.display().to_string())
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,557 @@
+//! The training loop.
+//!
+//! One epoch visits every sample once in a seeded shuffle (the order of epoch `e` depends only
+//! on the seed and `e`, so a resumed run sees the same batches). A step: batched image
+//! backbone + HeightNet, per-image voxel pooling through each frame's own lift table, batched
+//! BEV head, CenterHead loss, backward, global-norm clipping, AdamW at the scheduled rate.
+//! Checkpoints are written at epoch ends; `--resume` continues from one.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::softmax;
+use burn::tensor::{Device, Tensor, TensorData};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+
+use super::TrainError;
+use super::checkpoint::{self, RunState};
+use super::clip::clip_global_norm;
+use super::dataset::{Sample, Split, list_ids, load_sample};
+use super::loss::center_head_loss;
+use super::schedule::LrSchedule;
+use super::targets::TargetConfig;
+use crate::model::{BevHeight, ModelConfig, PoolIndex, TaskOutput, voxel_pool, weights};
+
+/// The official initial bias of every heatmap output conv (`SeparateHead init_bias`).
+pub const HEATMAP_INIT_BIAS: f32 = -2.19;
+
+/// Everything a run needs besides the model configuration and the data folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainOptions {
+    /// Epochs to train (in total, counting the epochs of a resumed checkpoint).
+    pub epochs: usize,
+    /// Samples per optimiser step.
+    pub batch_size: usize,
+    /// Peak learning rate.
+    pub lr: f64,
+    /// AdamW weight decay (official 1e-7).
+    pub weight_decay: f64,
+    /// Linear warm-up steps (clamped to a tenth of the run).
+    pub warmup_steps: usize,
+    /// Final learning rate as a fraction of the peak.
+    pub final_lr_ratio: f64,
+    /// Global gradient-norm limit (official 5).
+    pub grad_clip: f32,
+    /// Seed of the initial weights and of the sample order.
+    pub seed: u64,
+    /// Which frames to train on.
+    pub split: Split,
+    /// Output folder for checkpoints and the loss log; `None` writes nothing.
+    pub out: Option<PathBuf>,
+    /// Save a checkpoint every this many epochs (and after the last).
+    pub checkpoint_every: usize,
+    /// Checkpoint folder to resume from (model, optimiser and step).
+    pub resume: Option<PathBuf>,
+    /// Initial weights: a burn record (`.bpk`) or official weights (`.safetensors`, `.ckpt`).
+    pub init: Option<PathBuf>,
+    /// Stop after this many optimiser steps in total (the schedule still spans `epochs`).
+    pub max_steps: Option<usize>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        Self {
+            epochs: 20,
+            batch_size: 4,
+            lr: 1e-3,
+            weight_decay: 1e-7,
+            warmup_steps: 100,
+            final_lr_ratio: 0.01,
+            grad_clip: 5.0,
+            seed: 0,
+            split: Split::Train,
+            out: None,
+            checkpoint_every: 1,
+            resume: None,
+            init: None,
+            max_steps: None,
+            progress: true,
+        }
+    }
+}
+
+/// What one optimiser step did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepLog {
+    /// Step index (0-based, over the whole run).
+    pub step: usize,
+    /// Epoch index (0-based).
+    pub epoch: usize,
+    /// Total loss.
+    pub loss: f32,
+    /// Σ heatmap losses over tasks.
+    pub heatmap: f32,
+    /// Σ regression losses over tasks (weight included).
+    pub bbox: f32,
+    /// Learning rate used.
+    pub lr: f64,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f32,
+    /// Throughput of this step.
+    pub samples_per_s: f32,
+}
+
+/// The result of a run.
+#[derive(Debug)]
+pub struct TrainReport {
+    /// Every step of this invocation (a resumed run lists only its new steps).
+    pub steps: Vec<StepLog>,
+    /// The last checkpoint written, if any.
+    pub last_checkpoint: Option<PathBuf>,
+    /// The trained network (on the autodiff device).
+    pub model: BevHeight,
+    /// Number of training samples.
+    pub num_samples: usize,
+}
+
+/// Batched forward with one lift table per image.
+///
+/// # Shapes
+/// - `img`: `[batch, 3, H, W]`, `mlp_input`: `[batch, 27]`, `pools.len() == batch`
+/// - output: one [`TaskOutput`] per task, maps `[batch, c, ny, nx]`
+pub fn forward_batch(
+    model: &BevHeight,
+    img: Tensor<4>,
+    mlp_input: Tensor<2>,
+    pools: &[&PoolIndex],
+) -> Vec<TaskOutput> {
+    let feats = model.image_features(img);
+    let hn = model.backbone.height_net.forward(feats, mlp_input);
+    let prob = softmax(hn.height_logits, 1);
+    let bev = pools
+        .iter()
+        .enumerate()
+        .map(|(b, pool)| {
+            voxel_pool(
+                prob.clone().narrow(0, b, 1),
+                hn.context.clone().narrow(0, b, 1),
+                pool,
+            )
+        })
+        .collect();
+    model.head.forward(Tensor::cat(bev, 0))
+}
+
+/// Forces the lazy initialisation of every float parameter.
+struct Materialize;
+
+impl ModuleVisitor for Materialize {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
+/// What a step needs besides the model, optimiser and batch.
+#[derive(Debug, Clone, Copy)]
+pub struct StepContext<'a> {
+    /// The model configuration.
+    pub cfg: &'a ModelConfig,
+    /// Target assignment.
+    pub targets: &'a TargetConfig,
+    /// The autodiff device.
+    pub device: &'a Device,
+    /// Global gradient-norm limit.
+    pub grad_clip: f32,
+}
+
+/// Loss and gradient statistics of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepStats {
+    /// Total loss.
+    pub loss: f32,
+    /// Σ heatmap losses.
+    pub heatmap: f32,
+    /// Σ regression losses.
+    pub bbox: f32,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// One optimiser step on `batch` at learning rate `lr`: forward, loss, backward, clipping,
+/// AdamW. Returns the updated model.
+///
+/// # Errors
+/// [`TrainError::Config`] when the loss is not finite (the model is not updated).
+pub fn train_step(
+    model: BevHeight,
+    optim: &mut ModuleOptimizer,
+    batch: &[&Sample],
+    lr: f64,
+    ctx: &StepContext<'_>,
+) -> Result<(BevHeight, StepStats), TrainError> {
+    let (img, mlp) = batch_tensors(batch, ctx.cfg, ctx.device);
+    let pools: Vec<&PoolIndex> = batch.iter().map(|s| &s.pool).collect();
+    let outputs = forward_batch(&model, img, mlp, &pools);
+    let targets: Vec<_> = batch.iter().map(|s| s.targets.clone()).collect();
+    let loss = center_head_loss(&outputs, &targets, ctx.targets);
+    let total = loss.total.clone().into_scalar::<f32>();
+    if !total.is_finite() {
+        return Err(TrainError::Config(format!(
+            "the loss became {total}: lower --lr"
+        )));
+    }
+    let mut grads = GradientsParams::from_grads(loss.total.backward(), &model);
+    let grad_norm = clip_global_norm(&model, &mut grads, ctx.grad_clip);
+    let model = optim.step(lr, model, grads);
+    Ok((
+        model,
+        StepStats {
+            loss: total,
+            heatmap: loss.heatmap.iter().sum(),
+            bbox: loss.bbox.iter().sum(),
+            grad_norm,
+        },
+    ))
+}
+
+/// Sets every heatmap output bias to the official −2.19 (prior p ≈ 0.1).
+pub fn init_heatmap_bias(mut model: BevHeight) -> BevHeight {
+    for t in &mut model.head.task_heads {
+        if let Some(bias) = t.heatmap.final_conv.bias.take() {
+            let b: Param<Tensor<1>> = bias.map(|x| x.zeros_like().add_scalar(HEATMAP_INIT_BIAS));
+            t.heatmap.final_conv.bias = Some(b.set_require_grad(true));
+        }
+    }
+    model
+}
+
+fn batch_tensors(batch: &[&Sample], cfg: &ModelConfig, device: &Device) -> (Tensor<4>, Tensor<2>) {
+    let (h, w) = (cfg.input.height, cfg.input.width);
+    let mut img = Vec::with_capacity(batch.len() * 3 * h * w);
+    let mut mlp = Vec::with_capacity(batch.len() * 27);
+    for s in batch {
+        img.extend_from_slice(&s.image);
+        mlp.extend_from_slice(&s.mlp_input);
+    }
+    (
+        Tensor::from_data(TensorData::new(img, [batch.len(), 3, h, w]), device),
+        Tensor::from_data(TensorData::new(mlp, [batch.len(), 27]), device),
+    )
+}
+
+/// The sample order of epoch `epoch`.
+fn epoch_order(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut rng =
+        StdRng::seed_from_u64(seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(epoch as u64 + 1)));
+    order.shuffle(&mut rng);
+    order
+}
+
+/// A fresh network for `cfg` (seeded, official heatmap bias) with `opts.init` weights applied.
+///
+/// # Errors
+/// [`TrainError::Checkpoint`] when the initial weights cannot be loaded.
+pub fn initial_model(
+    cfg: &ModelConfig,
+    opts: &TrainOptions,
+    device: &Device,
+) -> Result<BevHeight, TrainError> {
+    // The device RNG is process-wide: hold the lock from seeding to the last initial draw so
+    // concurrent runs (tests) cannot interleave their draws.
+    static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let mut model = {
+        let _guard = INIT.lock().unwrap_or_else(|e| e.into_inner());
+        device.seed(opts.seed);
+        let model = init_heatmap_bias(BevHeight::new(cfg, device));
+        // Parameters are initialised lazily; draw them all now, while the lock is held.
+        model.visit(&mut Materialize);
+        model
+    };
+    if let Some(path) = &opts.init {
+        model = match path.extension().and_then(|e| e.to_str()) {
+            Some("bpk") => checkpoint::load_record(model, path)?,
+            _ => {
+                let report =
+                    weights::load(&mut model, cfg, path).map_err(|e| TrainError::Checkpoint {
+                        path: path.clone(),
+                        message: e.to_string(),
+                    })?;
+                tracing::info!(
+                    applied = report.applied,
+                    "loaded initial weights {}",
+                    path.display()
+                );
+                model
+            }
+        };
+    }
+    Ok(model)
+}
+
+/// Loads and preprocesses every frame of `split`.
+///
+/// # Errors
+/// [`TrainError::Data`] naming a bad file.
+pub fn load_samples(
+    data: &Path,
+    cfg: &ModelConfig,
+    tcfg: &TargetConfig,
+    split: Split,
+    device: &Device,
+    progress: bool,
+) -> Result<Vec<Sample>, TrainError> {
+    let ids = list_ids(data, split)?;
+    let bar = bar(
+        ids.len() as u64,
+        progress,
+        "{bar:30} {pos}/{len} frames loaded {elapsed}",
+    );
+    let samples = ids
+        .iter()
+        .map(|id| {
+            let s = load_sample(data, id, cfg, tcfg, device);
+            bar.inc(1);
+            s
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    bar.finish_and_clear();
+    Ok(samples)
+}
+
+fn bar(len: u64, visible: bool, template: &str) -> ProgressBar {
+    if !visible {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template(template) {
+        b.set_style(style);
+    }
+    b
+}
+
+fn csv_log(out: Option<&Path>, resumed: bool) -> Result<Option<std::fs::File>, TrainError> {
+    let Some(out) = out else { return Ok(None) };
+    let p = out.join("loss.csv");
+    let io = |e: std::io::Error| TrainError::Checkpoint {
+        path: p.clone(),
+        message: e.to_string(),
+    };
+    std::fs::create_dir_all(out).map_err(io)?;
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(resumed)
+        .write(true)
+        .truncate(!resumed)
+        .open(&p)
+        .map_err(io)?;
+    if !resumed {
+        writeln!(f, "step,epoch,loss,heatmap,bbox,lr,grad_norm,samples_per_s").map_err(io)?;
+    }
+    Ok(Some(f))
+}
+
+/// Trains `cfg` on the DAIR-V2X-I folder `data`.
+///
+/// # Errors
+/// [`TrainError`] when the configuration cannot be trained, a data file is bad, or a
+/// checkpoint cannot be read or written.
+pub fn train(
+    cfg: &ModelConfig,
+    data: &Path,
+    opts: &TrainOptions,
+) -> Result<TrainReport, TrainError> {
+    if opts.batch_size == 0 || opts.epochs == 0 {
+        return Err(TrainError::Config(
+            "--batch-size and --epochs must be at least 1".into(),
+        ));
+    }
+    let tcfg = TargetConfig::from_model(cfg)?;
+    let device = Device::flex().autodiff();
+    let mut model = initial_model(cfg, opts, &device)?;
+    let samples = load_samples(data, cfg, &tcfg, opts.split, &device, opts.progress)?;
+    let n = samples.len();
+    let steps_per_epoch = n.div_ceil(opts.batch_size);
+    let total_steps = opts.epochs * steps_per_epoch;
+    let schedule = LrSchedule {
+        base: opts.lr,
+        warmup: opts.warmup_steps.min(total_steps / 10).max(1),
+        total: total_steps,
+        final_ratio: opts.final_lr_ratio,
+    };
+    let mut optim: ModuleOptimizer = AdamWConfig::new()
+        .with_weight_decay(opts.weight_decay as f32)
+        .with_epsilon(1e-8)
+        .init();
+    let (mut epoch0, mut step) = (0, 0);
+    if let Some(dir) = &opts.resume {
+        let (state, saved_cfg) = checkpoint::read_meta(dir)?;
+        if &saved_cfg != cfg {
+            return Err(TrainError::Checkpoint {
+                path: dir.clone(),
+                message: "was trained with a different model configuration than --preset".into(),
+            });
+        }
+        model = checkpoint::load_record(model, &dir.join(checkpoint::MODEL_FILE))?;
+        optim = checkpoint::load_optim(optim, &dir.join(checkpoint::OPTIM_FILE))?;
+        (epoch0, step) = (state.epoch, state.step);
+        tracing::info!(epoch = epoch0, step, "resumed from {}", dir.display());
+    }
+    if let Some(out) = &opts.out {
+        std::fs::create_dir_all(out).map_err(|e| TrainError::Checkpoint {
+            path: out.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let mut csv = csv_log(opts.out.as_deref(), opts.resume.is_some())?;
+    let ctx = StepContext {
+        cfg,
+        targets: &tcfg,
+        device: &device,
+        grad_clip: opts.grad_clip,
+    };
+    let max_steps = opts.max_steps.unwrap_or(usize::MAX).min(total_steps);
+    let progress = bar(
+        max_steps.saturating_sub(step) as u64,
+        opts.progress,
+        "{bar:30} {pos}/{len} steps {elapsed} eta {eta} {msg}",
+    );
+    let mut logs = Vec::new();
+    let mut last_checkpoint = None;
+    'epochs: for epoch in epoch0..opts.epochs {
+        let order = epoch_order(n, opts.seed, epoch);
+        let mut epoch_loss = (0.0f64, 0usize);
+        for chunk in order.chunks(opts.batch_size) {
+            if step >= max_steps {
+                break 'epochs;
+            }
+            let t0 = Instant::now();
+            let batch: Vec<&Sample> = chunk.iter().map(|&i| &samples[i]).collect();
+            let lr = schedule.at(step);
+            let (next, stats) = train_step(model, &mut optim, &batch, lr, &ctx)?;
+            model = next;
+            let total = stats.loss;
+            let log = StepLog {
+                step,
+                epoch,
+                loss: stats.loss,
+                heatmap: stats.heatmap,
+                bbox: stats.bbox,
+                lr,
+                grad_norm: stats.grad_norm,
+                samples_per_s: batch.len() as f32 / t0.elapsed().as_secs_f32(),
+            };
+            if let Some(f) = csv.as_mut() {
+                let _ = writeln!(
+                    f,
+                    "{},{},{:.6},{:.6},{:.6},{:.3e},{:.4},{:.3}",
+                    log.step,
+                    log.epoch,
+                    log.loss,
+                    log.heatmap,
+                    log.bbox,
+                    log.lr,
+                    log.grad_norm,
+                    log.samples_per_s
+                );
+            }
+            progress.set_message(format!(
+                "epoch {} loss {:.4} (hm {:.3} box {:.3}) lr {:.1e} {:.2} samples/s",
+                epoch + 1,
+                log.loss,
+                log.heatmap,
+                log.bbox,
+                log.lr,
+                log.samples_per_s
+            ));
+            progress.inc(1);
+            epoch_loss = (epoch_loss.0 + f64::from(total), epoch_loss.1 + 1);
+            logs.push(log);
+            step += 1;
+        }
+        let done = epoch + 1;
+        let last = done == opts.epochs || step >= max_steps;
+        if let Some(out) = &opts.out
+            && (done % opts.checkpoint_every.max(1) == 0 || last)
+            && epoch_loss.1 > 0
+        {
+            let dir = checkpoint::epoch_dir(out, done);
+            let state = RunState {
+                epoch: done,
+                step,
+                seed: opts.seed,
+                batch_size: opts.batch_size,
+                lr: opts.lr,
+                weight_decay: opts.weight_decay,
+                total_steps,
+                epoch_loss: (epoch_loss.0 / epoch_loss.1 as f64) as f32,
+            };
+            checkpoint::save(&dir, &model, &optim, &state, cfg)?;
+            tracing::info!(
+                epoch = done,
+                step,
+                loss = state.epoch_loss,
+                "checkpoint {}",
+                dir.display()
+            );
+            last_checkpoint = Some(dir);
+        }
+    }
+    progress.finish_and_clear();
+    Ok(TrainReport {
+        steps: logs,
+        last_checkpoint,
+        model,
+        num_samples: n,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn first_weights(seed: u64) -> Vec<f32> {
+        let cfg = ModelConfig::preset("bevheight_synth_tiny").expect("tiny");
+        let opts = TrainOptions {
+            seed,
+            ..TrainOptions::default()
+        };
+        let model = initial_model(&cfg, &opts, &Device::flex()).expect("model");
+        let w = model.head.shared_conv.conv.weight.val();
+        let b = model.head.task_heads[1]
+            .heatmap
+            .final_conv
+            .bias
+            .as_ref()
+            .expect("bias");
+        let mut v = w.into_data().try_into_vec::<f32>().expect("f32");
+        v.extend(b.val().into_data().try_into_vec::<f32>().expect("f32"));
+        v
+    }
+
+    #[test]
+    fn initial_weights_are_seeded_and_heatmap_bias_official() {
+        let a = first_weights(3);
+        assert_eq!(a, first_weights(3));
+        assert_ne!(a, first_weights(4));
+        assert!(a[a.len() - 2..].iter().all(|&b| b == HEATMAP_INIT_BIAS));
+    }
+
+    #[test]
+    fn epoch_order_is_a_seeded_permutation() {
+        let a = epoch_order(10, 7, 0);
+        assert_eq!(a, epoch_order(10, 7, 0));
+        assert_ne!(a, epoch_order(10, 7, 1), "epochs differ");
+        let mut s = a.clone();
+        s.sort();
+        assert_eq!(s, (0..10).collect::<Vec<_>>());
+    }
+}
