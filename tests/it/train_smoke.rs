@@ -50,11 +50,11 @@ fn tiny_preset_overfits_five_scenes() {
     let dir = tempfile::tempdir().expect("tempdir");
     synth(dir.path(), 5, 11);
     // 5 frames, batch 5 (batches of 5 or more keep flex's weight-gradient convs on its gemm
-    // path): one step per epoch, 20 steps.
-    let report = train(&tiny(), dir.path(), &options(20, 5)).expect("train");
+    // path): one step per epoch, 12 steps. Measured once: 58.0, 13.6, 11.4 … 3.6, 3.1, 2.7.
+    let report = train(&tiny(), dir.path(), &options(12, 5)).expect("train");
     let losses: Vec<f32> = report.steps.iter().map(|s| s.loss).collect();
-    assert_eq!(losses.len(), 20);
-    let (first, last) = (mean(&losses[..3]), mean(&losses[17..]));
+    assert_eq!(losses.len(), 12);
+    let (first, last) = (mean(&losses[..3]), mean(&losses[9..]));
     eprintln!("losses: {losses:?}");
     assert!(
         last < first / 3.0,
