@@ -17,4 +17,5 @@ pub mod msgs;
 pub mod parity;
 pub mod replay;
 pub mod ros;
+pub mod train;
 pub mod viz;

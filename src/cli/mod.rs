@@ -18,6 +18,7 @@ pub mod parity;
 pub mod preset;
 pub mod replay;
 pub mod synth;
+pub mod train;
 
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
@@ -49,7 +50,7 @@ pub enum Command {
     /// Generate synthetic roadside scenes.
     Synth(synth::SynthArgs),
     /// Train a model in burn.
-    Train(PendingArgs),
+    Train(train::TrainArgs),
     /// Import an official PyTorch checkpoint into a `.bpk` model package.
     Import(import::ImportArgs),
     /// Compare the network with an official golden (tensor table; exit 1 on failure).
@@ -96,7 +97,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Replay(args) => return replay::run(args),
         Command::Eval(args) => return eval::run(args),
         Command::Convert(cmd) => return convert::run(cmd),
-        Command::Train(_) => "train",
+        Command::Train(args) => return train::run(&args),
         Command::Import(args) => return import::run(&args),
         Command::Preset(cmd) => return preset::run(&cmd),
         Command::Parity(args) => return parity::run(&args),

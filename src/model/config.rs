@@ -440,7 +440,7 @@ pub struct DecodeConfig {
 }
 
 /// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
-pub const PRESETS: [(&str, &str); 7] = [
+pub const PRESETS: [(&str, &str); 8] = [
     (
         "bevheight_golden_small",
         include_str!("../../config/models/bevheight_golden_small.yaml"),
@@ -468,6 +468,10 @@ pub const PRESETS: [(&str, &str); 7] = [
     (
         "bevdepth_small",
         include_str!("../../config/models/bevdepth_small.yaml"),
+    ),
+    (
+        "bevheight_synth_tiny",
+        include_str!("../../config/models/bevheight_synth_tiny.yaml"),
     ),
 ];
 

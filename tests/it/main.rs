@@ -25,3 +25,4 @@ mod ros_node;
 mod support;
 mod synth;
 mod tf_buffer;
+mod train_smoke;
