@@ -539,6 +539,22 @@ mod tests {
 
     #[test]
     fn initial_weights_are_seeded_and_heatmap_bias_official() {
+        // burn's device RNG is process-wide and other tests of this binary draw from it in
+        // parallel, so the comparison runs alone in a child process of this test binary.
+        const NAME: &str =
+            "train::trainer::tests::initial_weights_are_seeded_and_heatmap_bias_official";
+        if std::env::var_os("BEVHEIGHT_SEED_CHILD").is_none() {
+            let exe = std::env::current_exe().expect("test binary");
+            let out = std::process::Command::new(exe)
+                .args(["--exact", NAME, "--test-threads=1", "--nocapture"])
+                .env("BEVHEIGHT_SEED_CHILD", "1")
+                .output()
+                .expect("child test run");
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "child run failed:\n{text}");
+            assert!(text.contains("1 passed"), "the child ran no test:\n{text}");
+            return;
+        }
         let a = first_weights(3);
         assert_eq!(a, first_weights(3));
         assert_ne!(a, first_weights(4));
