@@ -439,6 +439,9 @@ fn calibration_changes_at_20_hz_never_mix_or_lose_frames() {
     let spec = fx.spec(json!({
         "image_hz": 10.0, "param_hz": 20.0, "seconds": 4.0,
         "pitches": [12.0, 12.5, 13.0, 12.5],
+        // JPEG frames: 6 MB raw bgr8 samples arrive only partly through RustDDS on a busy
+        // 2-core machine (`bench ros-ingest`: 11–27 of 40–100), which would starve the stream.
+        "kind": "jpeg",
     }));
     let params = tiny_params(&fx, "");
     let r = start(&py, &fx, "stream", 63, &spec, &params).finish(Duration::from_secs(120));
@@ -459,8 +462,7 @@ fn calibration_changes_at_20_hz_never_mix_or_lose_frames() {
     assert_eq!(delta("dropped.detector_error"), 0, "{after}");
     // Over the whole run: at most the one frame being inferred is unaccounted for.
     assert_accounted(after);
-    // The rate rclpy reaches with 6 MB frames depends on the machine; the checks above hold
-    // at any rate, this one only asks for a real stream.
+    // The checks above hold at any rate; this one only asks for a real stream.
     assert!(
         delta("frames_received") >= 10,
         "a stream of frames: {after}"
