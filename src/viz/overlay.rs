@@ -9,8 +9,9 @@ use super::{box_corners, class_colour};
 use crate::calib::Calibration;
 use crate::detector::Box3d;
 
-/// Edges of the corner order of [`box_corners`].
-const EDGES: [(usize, usize); 12] = [
+/// The 12 edges of a box whose 8 corners are the bottom face in cyclic order, then the top
+/// face in the same order (as [`box_corners`] and the synthetic scenes' labels).
+pub const BOX_EDGES: [(usize, usize); 12] = [
     (0, 1),
     (1, 2),
     (2, 3),
@@ -54,7 +55,7 @@ pub fn draw_boxes(
             let colour = class_colour(&b.class);
             let corners = box_corners(b);
             let px: Vec<Option<(f64, f64)>> = corners.iter().map(project).collect();
-            let mut lines: Vec<((f64, f64), (f64, f64))> = EDGES
+            let mut lines: Vec<((f64, f64), (f64, f64))> = BOX_EDGES
                 .iter()
                 .filter_map(|&(a, c)| Some((px[a]?, px[c]?)))
                 .collect();

@@ -196,20 +196,7 @@ pub fn preview(scene: &SynthScene) -> RgbImage {
             .iter()
             .map(|p| scene.camera.project(p))
             .collect();
-        for (a, b) in [
-            (0, 1),
-            (1, 2),
-            (2, 3),
-            (3, 0),
-            (4, 5),
-            (5, 6),
-            (6, 7),
-            (7, 4),
-            (0, 4),
-            (1, 5),
-            (2, 6),
-            (3, 7),
-        ] {
+        for (a, b) in crate::viz::overlay::BOX_EDGES {
             if let (Some(p), Some(q)) = (c[a], c[b]) {
                 line(&mut img, (p.x, p.y), (q.x, q.y), colour);
             }
