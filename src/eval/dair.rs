@@ -52,7 +52,7 @@ use super::frames::Frame;
 use super::kitti::{Class, evaluate};
 use super::label::KittiObject;
 use super::report::Report;
-use crate::calib::formats::dair::{DAIR_IMAGE_SIZE, EXTRINSIC_DIR, INTRINSIC_DIR, load_pair};
+use crate::calib::formats::dair::{DAIR_IMAGE_SIZE, frame_calib_paths, load_pair};
 
 /// Detections must score strictly more than this (`result2kitti`: `score > 0.45`).
 pub const DEFAULT_SCORE_THRESHOLD: f64 = 0.45;
@@ -152,14 +152,7 @@ impl DairCalib {
     /// Loads `calib/camera_intrinsic/{id}.json` and `calib/virtuallidar_to_camera/{id}.json`
     /// under `root`. The pair is validated by [`load_pair`]; the raw numbers are kept.
     pub fn load(root: &Path, id: &str) -> Result<Self> {
-        let intr = root
-            .join("calib")
-            .join(INTRINSIC_DIR)
-            .join(format!("{id}.json"));
-        let extr = root
-            .join("calib")
-            .join(EXTRINSIC_DIR)
-            .join(format!("{id}.json"));
+        let (intr, extr) = frame_calib_paths(root, id);
         load_pair(&intr, &extr)?;
         let k = read_json(&intr)?;
         let e = read_json(&extr)?;

@@ -5,14 +5,14 @@
 //! ([`PoolIndex`]) and 27-value MLP input; the image is preprocessed once with the official
 //! test-time ida (§4.5) and kept in memory.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use burn::tensor::Device;
 
 use super::TrainError;
 use super::preprocess::preprocess;
 use super::targets::{GtBox, TargetConfig, TaskTargets, build_targets};
-use crate::calib::formats::dair::{EXTRINSIC_DIR, INTRINSIC_DIR, load_pair};
+use crate::calib::formats::dair::{frame_calib_paths as calib_paths, load_pair};
 use crate::eval::dair::{nuscenes_class_of_dair, read_dair_labels};
 use crate::geometry::Geometry;
 use crate::model::{ModelConfig, PoolIndex};
@@ -105,14 +105,6 @@ pub fn list_ids(root: &Path, split: Split) -> Result<Vec<String>, TrainError> {
         });
     }
     Ok(ids)
-}
-
-fn calib_paths(root: &Path, id: &str) -> (PathBuf, PathBuf) {
-    let c = root.join("calib");
-    (
-        c.join(INTRINSIC_DIR).join(format!("{id}.json")),
-        c.join(EXTRINSIC_DIR).join(format!("{id}.json")),
-    )
 }
 
 /// The trained ground-truth boxes of a frame: DAIR types mapped to the nuScenes classes

@@ -22,6 +22,16 @@ pub const INTRINSIC_DIR: &str = "camera_intrinsic";
 /// Folder of the extrinsic JSONs inside `calib/`.
 pub const EXTRINSIC_DIR: &str = "virtuallidar_to_camera";
 
+/// The intrinsic and extrinsic JSON paths of frame `id` under a DAIR-V2X-I root:
+/// `calib/camera_intrinsic/{id}.json`, `calib/virtuallidar_to_camera/{id}.json`.
+pub fn frame_calib_paths(root: &Path, id: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let c = root.join("calib");
+    (
+        c.join(INTRINSIC_DIR).join(format!("{id}.json")),
+        c.join(EXTRINSIC_DIR).join(format!("{id}.json")),
+    )
+}
+
 /// Parses a DAIR intrinsic JSON.
 pub fn parse_intrinsics(file: &Path) -> Result<Intrinsics, CalibError> {
     let doc = parse_json(file, &read(file)?)?;

@@ -19,7 +19,7 @@ use nalgebra::Matrix3;
 
 use super::{ConvertError, DatasetFrame, GtObject, Result, sort_ids};
 use crate::calib::Calibration;
-use crate::calib::formats::dair::{EXTRINSIC_DIR, INTRINSIC_DIR, load_pair};
+use crate::calib::formats::dair::{frame_calib_paths, load_pair};
 use crate::data::sidecar::RawCalib;
 use crate::eval::dair::{DairCalib, parse_dair_labels};
 
@@ -203,14 +203,7 @@ fn label_file(root: &Path, id: &str, source: LabelSource) -> Result<PathBuf> {
 pub fn read_frame(root: &Path, id: &str, labels: LabelSource) -> Result<DatasetFrame> {
     let (image_path, image_rel) = image_path(root, id)?;
     let (_, width, height) = super::probe_image(&image_path)?;
-    let intr = root
-        .join("calib")
-        .join(INTRINSIC_DIR)
-        .join(format!("{id}.json"));
-    let extr = root
-        .join("calib")
-        .join(EXTRINSIC_DIR)
-        .join(format!("{id}.json"));
+    let (intr, extr) = frame_calib_paths(root, id);
     for p in [&intr, &extr] {
         if !p.is_file() {
             return Err(layout(p, format!("frame {id} has no calibration file")));
