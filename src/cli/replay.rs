@@ -1,10 +1,13 @@
 //! `bevheight replay`: the detector on every image of a bag, as fast as possible, into a new
-//! bag (detections and markers with the original stamps); see [`crate::replay`].
+//! bag (detections and markers with the original stamps); or, with `--realtime`, the bag
+//! played over DDS at its pace (with `/clock`) into a running node whose output is recorded.
+//! See [`crate::replay`].
 
 #![deny(missing_docs)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -12,6 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::bag::{BagReader, StorageFormat};
 use crate::cli::model_args::{ModelArgs, load_detector};
 use crate::replay::PerturbSpec;
+use crate::replay::realtime::{DdsTarget, RealtimeOptions, RecordTopic, play_realtime};
 use crate::replay::run::{ReplayOptions, replay};
 
 /// Arguments of `bevheight replay`.
@@ -55,6 +59,27 @@ pub struct ReplayArgs {
     /// Replay at most this many images.
     #[arg(long)]
     pub limit: Option<usize>,
+    /// Play the bag over DDS at its recorded pace into a running node (`bevheight node`, or
+    /// any node on the domain) and record the node's output instead of running a model here.
+    #[arg(long)]
+    pub realtime: bool,
+    /// --realtime: playback speed (1 = as recorded, 0.5 = half speed).
+    #[arg(long, default_value_t = 1.0, requires = "realtime")]
+    pub rate: f64,
+    /// --realtime: `/clock` rate in Hz from the bag's time line (0 = no /clock).
+    #[arg(long, default_value_t = 40.0, requires = "realtime")]
+    pub clock: f64,
+    /// --realtime: a topic to record, `TOPIC` or `TOPIC=pkg/msg/Type` (repeatable; default
+    /// /detections). The type follows from names ending in detections, markers, diagnostics.
+    #[arg(long, requires = "realtime")]
+    pub record: Vec<String>,
+    /// --realtime: seconds to wait for the node to subscribe and publish.
+    #[arg(long, default_value_t = 15.0, requires = "realtime")]
+    pub wait_for_node: f64,
+    /// --realtime: after the last message, stop once the first --record topic was quiet this
+    /// many seconds.
+    #[arg(long, default_value_t = 2.0, requires = "realtime")]
+    pub drain: f64,
 }
 
 impl ReplayArgs {
@@ -75,6 +100,9 @@ impl ReplayArgs {
 
 /// Runs `bevheight replay`.
 pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
+    if args.realtime {
+        return run_realtime(&args);
+    }
     let perturb = args.perturbation()?;
     let detector = load_detector(&args.model)?;
     let options = ReplayOptions {
@@ -128,5 +156,77 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         "wrote {}",
         args.out.display()
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn seconds(flag: &str, s: f64) -> anyhow::Result<Duration> {
+    Duration::try_from_secs_f64(s)
+        .map_err(|_| anyhow::anyhow!("{flag} {s}: must be a non-negative number of seconds"))
+}
+
+/// `replay --realtime`: the node on the domain runs the model, so the model flags are refused.
+fn run_realtime(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
+    let m = &args.model;
+    if m.model.is_some() || m.weights.is_some() || m.random_weights {
+        anyhow::bail!(
+            "--realtime plays the bag into a running node, which has its own model: drop              --model/--weights/--random-weights (or drop --realtime to run the model here)"
+        );
+    }
+    if args.perturb.is_some() || args.perturb_noise.is_some() || args.copy_inputs {
+        anyhow::bail!(
+            "--perturb, --perturb-noise and --copy-inputs are offline-replay flags; --realtime \
+             plays the bag as recorded"
+        );
+    }
+    let record = if args.record.is_empty() {
+        vec![crate::eval::bag::DETECTIONS_TOPIC.to_owned()]
+    } else {
+        args.record.clone()
+    };
+    let record = record
+        .iter()
+        .map(|r| RecordTopic::parse(r).map_err(|e| anyhow::anyhow!("--record {e}")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let (domain_id, localhost_only) = crate::ros::node::domain_from_env()?;
+    let options = RealtimeOptions {
+        rate: args.rate,
+        clock_hz: args.clock,
+        record,
+        wait_for_node: seconds("--wait-for-node", args.wait_for_node)?,
+        drain: seconds("--drain", args.drain)?,
+        limit: args.limit,
+        storage: args.storage,
+        dds: DdsTarget {
+            domain_id,
+            localhost_only,
+        },
+    };
+    let bar = ProgressBar::new(0);
+    bar.set_style(ProgressStyle::with_template(
+        "{pos} images played {per_sec} elapsed {elapsed}",
+    )?);
+    let summary = play_realtime(&args.bag, &args.out, &options, |n| bar.set_position(n))?;
+    bar.finish_and_clear();
+    println!(
+        "played {} images in {:.1} s (rate {}) into ROS_DOMAIN_ID={domain_id}; wrote {}",
+        summary.images,
+        summary.playback_s,
+        args.rate,
+        summary.output.display()
+    );
+    println!("{:<40} {:>10}", "published topic", "messages");
+    for (t, n) in &summary.published {
+        println!("{t:<40} {n:>10}");
+    }
+    println!("{:<40} {:>10}", "recorded topic", "messages");
+    for (t, n) in &summary.recorded {
+        println!("{t:<40} {n:>10}");
+    }
+    for (t, ty) in &summary.skipped_topics {
+        println!("not played: {t} ({ty} is not in msg/)");
+    }
+    if summary.undecodable > 0 {
+        println!("not played: {} undecodable messages", summary.undecodable);
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -5,13 +5,17 @@
 //! - [`perturb`]: the robustness protocol's per-frame roll/pitch perturbations.
 //! - [`record`]: `bevheight_replay.json`, what a replay did (written into the output bag).
 //! - [`run`]: the replay loop.
+//! - [`realtime`]: `--realtime`, the bag played over DDS (with `/clock`) into a running node
+//!   and its output recorded.
 
 #![deny(missing_docs)]
 
 pub mod perturb;
+pub mod realtime;
 pub mod record;
 pub mod run;
 
 pub use perturb::PerturbSpec;
+pub use realtime::{RealtimeOptions, RealtimeSummary, RecordTopic, play_realtime};
 pub use record::{RECORD_FILE, ReplayFrame, ReplayRecord};
 pub use run::{ReplayError, ReplayOptions, replay};

@@ -23,6 +23,7 @@ mod model_parity;
 mod plus_torch;
 mod py;
 mod replay_bag;
+mod replay_realtime;
 mod resnet_bottleneck;
 mod ros_node;
 mod support;

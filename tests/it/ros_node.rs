@@ -138,7 +138,7 @@ impl Drop for Running {
 
 /// One node test at a time: each runs a model and a DDS peer, and the timing checks need the
 /// CPU they measure.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+pub static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Starts the peer, waits for its `READY` (tf_static published), then starts the node.
 fn start(

@@ -1,0 +1,342 @@
+//! `replay --realtime` against a real `bevheight node` process (RustDDS on both sides): a
+//! converted synthetic bag is played at a tenth of its pace into the node running the shipped
+//! model; the recorded detections must be those the offline replay computes for the same
+//! frames, stamped like their images and logged at the simulated time they arrived; rclpy
+//! (Fast DDS) sees the player's `/clock` follow the bag's time line. Without a node the player
+//! says what it waited for and leaves no bag.
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use bevheight::bag::{BagReader, ReadFilter, StorageFormat};
+use bevheight::detector::Detector;
+use bevheight::msgs::diagnostic_msgs::DiagnosticArray;
+use bevheight::msgs::vision_msgs::Detection3DArray;
+use bevheight::replay::run::{ReplayOptions, replay};
+
+use crate::convert_bag::{convert_fixture, synth_fixture};
+
+const WEIGHTS: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/models/bevheight_synth_tiny.bpk"
+);
+const PRESET: &str = "bevheight_synth_tiny";
+const FRAMES: usize = 4;
+
+/// Subscribes `/clock` (best effort, like rclpy's TimeSource) until its stdin closes (or
+/// `argv[1]` seconds pass) and prints how many it got and the first and last time.
+const CLOCK_PROBE: &str = r#"
+import json, sys, threading, time
+import rclpy
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+rclpy.init()
+node = rclpy.create_node("clock_probe")
+got = []
+node.create_subscription(Clock, "/clock", lambda m: got.append(m.clock.sec * 10**9 + m.clock.nanosec), qos_profile_sensor_data)
+print("READY", flush=True)
+done = threading.Event()
+threading.Thread(target=lambda: (sys.stdin.read(), done.set()), daemon=True).start()
+end = time.time() + float(sys.argv[1])
+while time.time() < end and not done.is_set():
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(json.dumps({"n": len(got), "first": got[0] if got else None, "last": got[-1] if got else None,
+                  "sorted": got == sorted(got)}), flush=True)
+"#;
+
+fn rclpy() -> Option<String> {
+    let py = std::env::var("BEVHEIGHT_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = Command::new(&py)
+        .args(["-c", "import rclpy, rosgraph_msgs.msg"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(py);
+    }
+    let why =
+        format!("`{py}` lacks rclpy (pip install ros-jazzy-rclpy ros-jazzy-rmw-fastrtps-cpp)");
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "CI is set, so the /clock check must run: {why}"
+    );
+    eprintln!("SKIPPED the /clock check (not CI): {why}");
+    None
+}
+
+fn read<T: bevheight::msgs::RosMessage>(bag: &Path, topic: &str) -> Vec<(u64, T)> {
+    BagReader::open(bag)
+        .unwrap()
+        .messages(&ReadFilter::default().topic(topic))
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.log_time_ns, m.decode().unwrap())
+        })
+        .collect()
+}
+
+fn stamp_ns(a: &Detection3DArray) -> i64 {
+    i64::from(a.header.stamp.sec) * 1_000_000_000 + i64::from(a.header.stamp.nanosec)
+}
+
+fn assert_same_detections(wire: &Detection3DArray, offline: &Detection3DArray) {
+    assert_eq!(wire.header.frame_id, offline.header.frame_id);
+    assert_eq!(
+        wire.detections.len(),
+        offline.detections.len(),
+        "box count at {}",
+        stamp_ns(wire)
+    );
+    for (w, o) in wire.detections.iter().zip(&offline.detections) {
+        let (wb, ob) = (&w.bbox, &o.bbox);
+        let close = |a: f64, b: f64, what: &str| {
+            assert!((a - b).abs() <= 1e-4, "{what}: node {a} vs offline {b}");
+        };
+        close(wb.center.position.x, ob.center.position.x, "x");
+        close(wb.center.position.y, ob.center.position.y, "y");
+        close(wb.center.position.z, ob.center.position.z, "z");
+        close(wb.size.x, ob.size.x, "length");
+        close(wb.size.y, ob.size.y, "width");
+        close(wb.size.z, ob.size.z, "height");
+        close(
+            wb.center.orientation.z,
+            ob.center.orientation.z,
+            "yaw quaternion z",
+        );
+        assert_eq!(w.results.len(), o.results.len());
+        for (wr, or) in w.results.iter().zip(&o.results) {
+            assert_eq!(wr.hypothesis.class_id, or.hypothesis.class_id);
+            close(wr.hypothesis.score, or.hypothesis.score, "score");
+        }
+    }
+}
+
+#[test]
+fn realtime_replay_records_what_the_running_node_detects() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("dair");
+    synth_fixture(&root, FRAMES, 640, 360);
+    let input = convert_fixture(&root, &dir.path().join("in"), StorageFormat::Mcap);
+
+    // The reference: the offline replay with the same model.
+    let detector = Detector::load(PRESET, Some(Path::new(WEIGHTS)), &Default::default()).unwrap();
+    let offline_bag = dir.path().join("offline");
+    replay(
+        &input,
+        &offline_bag,
+        &detector,
+        "shipped synth model",
+        &ReplayOptions::default(),
+        |_| {},
+    )
+    .unwrap();
+    let offline: Vec<(u64, Detection3DArray)> = read(&offline_bag, "/detections");
+    assert_eq!(offline.len(), FRAMES);
+    assert!(
+        offline.iter().any(|(_, a)| !a.detections.is_empty()),
+        "the shipped model finds nothing in the fixture: the comparison would be empty"
+    );
+
+    let _turn = crate::ros_node::ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let domain = "71";
+    let params = dir.path().join("params.yaml");
+    std::fs::write(
+        &params,
+        format!(
+            "/**:\n  ros__parameters:\n    model:\n      preset: {PRESET}\n      weights: {WEIGHTS}\n    \
+             cameras: [camera]\n    road_frame: road\n    score_threshold: 0.0\n    \
+             diagnostics_period_s: 0.5\n"
+        ),
+    )
+    .unwrap();
+    let log = dir.path().join("node.log");
+    let mut node = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["node", "--params-file", params.to_str().unwrap()])
+        .env("ROS_DOMAIN_ID", domain)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .expect("spawn bevheight node");
+
+    let probe = rclpy().map(|py| {
+        let mut child = Command::new(py)
+            .args(["-c", CLOCK_PROBE, "120"])
+            .env("ROS_DOMAIN_ID", domain)
+            .env("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("spawn the clock probe");
+        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+        let ready = lines.next().and_then(Result::ok);
+        assert_eq!(ready.as_deref(), Some("READY"), "clock probe did not start");
+        (child, lines)
+    });
+
+    let out = dir.path().join("realtime");
+    let played = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .arg("replay")
+        .arg(&input)
+        .args([
+            "--realtime",
+            "--rate",
+            "0.1",
+            "--wait-for-node",
+            "120",
+            "--drain",
+            "3",
+        ])
+        .args(["--record", "/camera/detections", "--record", "/diagnostics"])
+        .arg("-o")
+        .arg(&out)
+        .env("ROS_DOMAIN_ID", domain)
+        .output()
+        .expect("run replay --realtime");
+    let _ = Command::new("kill")
+        .args(["-TERM", &node.id().to_string()])
+        .status();
+    let status = node.wait().unwrap();
+    let node_log = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(
+        played.status.success(),
+        "replay --realtime failed:\n{}\nnode log:\n{node_log}",
+        String::from_utf8_lossy(&played.stderr)
+    );
+    assert!(
+        status.success(),
+        "the node did not stop cleanly:\n{node_log}"
+    );
+    let stdout = String::from_utf8_lossy(&played.stdout);
+    assert!(
+        stdout.contains(&format!("played {FRAMES} images")),
+        "{stdout}"
+    );
+
+    let recorded: Vec<(u64, Detection3DArray)> = read(&out, "/camera/detections");
+    assert_eq!(
+        recorded.len(),
+        FRAMES,
+        "at a tenth of the bag's pace the node keeps up with every frame; node log:\n{node_log}"
+    );
+    for ((log_ns, wire), (offline_log_ns, reference)) in recorded.iter().zip(&offline) {
+        assert_eq!(stamp_ns(wire), stamp_ns(reference), "frames in order");
+        assert_eq!(*offline_log_ns as i64, stamp_ns(reference));
+        // Logged at the simulated time it arrived: after its image, within the 0.1 s between
+        // frames of the bag's time line (1 s of wall time at rate 0.1).
+        let latency = *log_ns as i64 - stamp_ns(wire);
+        assert!(
+            (0..100_000_000).contains(&latency),
+            "sim-time latency {latency} ns at {}",
+            stamp_ns(wire)
+        );
+        assert_same_detections(wire, reference);
+    }
+    let diagnostics: Vec<(u64, DiagnosticArray)> = read(&out, "/diagnostics");
+    assert!(!diagnostics.is_empty(), "no /diagnostics recorded");
+    let metadata = std::fs::read_to_string(out.join("metadata.yaml")).unwrap();
+    assert!(metadata.contains("/camera/detections"));
+
+    if let Some((mut child, mut lines)) = probe {
+        drop(child.stdin.take());
+        let line = lines.next().and_then(Result::ok).unwrap_or_default();
+        let _ = child.wait_timeout_or_kill(Duration::from_secs(10));
+        let clock: serde_json::Value = serde_json::from_str(&line)
+            .unwrap_or_else(|e| panic!("clock probe printed {line:?}: {e}"));
+        let first_stamp = stamp_ns(&offline[0].1);
+        let last_stamp = stamp_ns(&offline[FRAMES - 1].1);
+        let n = clock["n"].as_u64().unwrap();
+        // 40 Hz over ≥ 3 s of playback and drain.
+        assert!(n >= 40, "rclpy got {n} /clock messages");
+        assert_eq!(clock["sorted"], true, "/clock went backwards");
+        let (first, last) = (
+            clock["first"].as_i64().unwrap(),
+            clock["last"].as_i64().unwrap(),
+        );
+        assert!(
+            first >= first_stamp,
+            "/clock began at {first}, before the bag ({first_stamp})"
+        );
+        assert!(
+            last > last_stamp,
+            "/clock ended at {last}, before the last image ({last_stamp})"
+        );
+        assert!(
+            last < last_stamp + 2_000_000_000,
+            "/clock ran {} ns past the bag at rate 0.1",
+            last - last_stamp
+        );
+    }
+}
+
+/// `wait` with a deadline for the probe, which exits on its own after its window.
+trait WaitTimeout {
+    fn wait_timeout_or_kill(&mut self, limit: Duration) -> std::io::Result<()>;
+}
+
+impl WaitTimeout for std::process::Child {
+    fn wait_timeout_or_kill(&mut self, limit: Duration) -> std::io::Result<()> {
+        let end = std::time::Instant::now() + limit;
+        while std::time::Instant::now() < end {
+            if self.try_wait()?.is_some() {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        self.kill()
+    }
+}
+
+#[test]
+fn realtime_replay_without_a_node_names_what_it_waited_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("dair");
+    synth_fixture(&root, 1, 320, 180);
+    let input = convert_fixture(&root, &dir.path().join("in"), StorageFormat::Sqlite3);
+    let out = dir.path().join("realtime");
+    let played = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .arg("replay")
+        .arg(&input)
+        .args([
+            "--realtime",
+            "--wait-for-node",
+            "1",
+            "--record",
+            "/camera/detections",
+        ])
+        .arg("-o")
+        .arg(&out)
+        .env("ROS_DOMAIN_ID", "72")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&played.stderr);
+    assert!(!played.status.success(), "succeeded without a node");
+    assert!(
+        stderr.contains("no subscriber on /camera/image/compressed")
+            && stderr.contains("no publisher on /camera/detections")
+            && stderr.contains("ROS_DOMAIN_ID=72"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "an empty bag was left behind");
+    let partial = dir.path().join("realtime.partial");
+    assert!(!partial.exists(), "a partial bag was left behind");
+
+    let refused = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .arg("replay")
+        .arg(&input)
+        .args(["--realtime", "--weights", WEIGHTS])
+        .arg("-o")
+        .arg(dir.path().join("x"))
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("has its own model"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
+}
