@@ -75,6 +75,17 @@ def seed_weights(model, mlp, seed):
     bn.running_mean.copy_(x + n(27, 1.0) * bn.running_var.sqrt())
 
 
+def calibrate_heatmaps(model, img, mlp, lifts):
+    """Random heads give near-constant heatmaps: rescale each final heatmap conv so its
+    logits on this input are ~N(-1.5, 1) (a few dozen boxes above the 0.5 score threshold)."""
+    for task, maps in zip(model.head.task_heads, model(img, mlp, lifts, {})):
+        conv = task.heatmap[-1]
+        wx = maps["heatmap"] - conv.bias.view(1, -1, 1, 1)
+        m, s = wx.mean((0, 2, 3)), wx.std((0, 2, 3))
+        conv.weight.div_(s.view(-1, 1, 1, 1))
+        conv.bias.copy_(-1.5 - m / s)
+
+
 def state_dict_of(model):
     return {k: v.contiguous() for k, v in model.state_dict().items()
             if not k.endswith("num_batches_tracked")}
@@ -115,14 +126,7 @@ def main():
         seed_weights(model, mlp, 100 + seed)
         bb = model.backbone
         lifts = bb.lifts(mats)
-        # Random heads give near-constant heatmaps: rescale each final heatmap conv so its
-        # logits here are ~N(-1.5, 1) (a few dozen boxes above the 0.5 score threshold).
-        for task, maps in zip(model.head.task_heads, model(img, mlp, lifts, {})):
-            conv = task.heatmap[-1]
-            wx = maps["heatmap"] - conv.bias.view(1, -1, 1, 1)
-            m, s = wx.mean((0, 2, 3)), wx.std((0, 2, 3))
-            conv.weight.div_(s.view(-1, 1, 1, 1))
-            conv.bias.copy_(-1.5 - m / s)
+        calibrate_heatmaps(model, img, mlp, lifts)
         state = state_dict_of(model)
         assert not any("frustum" in k for k in state)
         save_file(state, str(OUT / f"{preset}_state.safetensors"))

@@ -15,11 +15,16 @@
 //! `img_feats`, `height_net.{reduce_conv,dcn_in,dcn_offset,dcn_out}`, `context`,
 //! `height_logits`, `height_prob`, `bev_feat`, `head.task{t}.{reg,height,dim,rot,vel,heatmap}`,
 //! `prenms.task{t}.{bboxes,scores,labels}`, `boxes.{bboxes,scores,labels}`.
+//!
+//! A meta config with `model_type` 2 (BEVHeight++) or 0 (BEVDepth) goes to [`plus`], which
+//! reads the BEVHeight_Plus golden's names (`frustum_depth.*`, `height_net_out`, `bev_d`,
+//! `bev_h`, `bev_fused`, their crops and sums, …).
 
 #![deny(missing_docs)]
 
 pub mod boxes;
 pub mod golden;
+mod plus;
 pub mod rows;
 
 use std::collections::BTreeSet;
@@ -33,6 +38,7 @@ use crate::geometry::mlp_input::mlp_input;
 use crate::geometry::{
     Frustum, FrustumShape, ImageTransform, LiftCamera, LiftKind, LiftTable, build_table,
 };
+use crate::model::config::ModelType;
 use crate::model::{BevHeight, ModelConfig, PoolIndex, task_maps, voxel_pool, weights};
 use boxes::{SetResult, compare_boxes, golden_task_maps};
 use golden::{HostTensor, Tensors, need, read_all};
@@ -131,44 +137,85 @@ fn golden_lift_table(vox: &HostTensor, cfg: &ModelConfig) -> LiftTable {
     LiftTable::from_cells(shape, nx as usize, ny as usize, cells)
 }
 
-/// `geom_xyz` against our height lift: the worst `|Δ| / tol` with the README tolerance
-/// `max(1e-3 m, 2e-5·|ref|)` (1e-4 relative beyond 1 km, where the official float32 result
-/// itself carries that cancellation error), plus behind-camera points we drop that the
-/// official code would have kept inside the grid.
-fn geom_row(
-    camera: &LiftCamera,
+/// The golden's float32 calibration matrices as our lift camera, and the MLP input from them.
+pub(crate) struct GoldenCamera {
+    /// Lifts frustum points like the official `get_geometry` on these matrices.
+    pub camera: LiftCamera,
+    /// The 27-value camera-aware MLP input.
+    pub mlp_input: [f32; 27],
+}
+
+impl GoldenCamera {
+    fn from_golden(
+        g: &Tensors,
+        file: &Path,
+        geo: &crate::geometry::GeometryConfig,
+    ) -> Result<Self> {
+        let k = matrix4(g, "mats.intrin_mats", file)?
+            .fixed_view::<3, 3>(0, 0)
+            .into_owned();
+        let ida = ImageTransform::from_matrix(
+            &matrix4(g, "mats.ida_mats", file)?,
+            geo.input_width,
+            geo.input_height,
+        );
+        let bda = matrix4(g, "mats.bda_mat", file)?
+            .fixed_view::<3, 3>(0, 0)
+            .into_owned();
+        let sensor2ego = matrix4(g, "mats.sensor2ego_mats", file)?;
+        Ok(Self {
+            camera: LiftCamera::new(&k, &sensor2ego, ida, bda),
+            mlp_input: mlp_input(&k, &ida, &bda, &sensor2ego),
+        })
+    }
+}
+
+/// Lifted points against a golden `geom_xyz*` tensor holding every `every`-th bin: the worst
+/// `|Δ| / tol` with the README tolerance `max(1e-3 m, 2e-5·|ref|)` (1e-4 relative beyond 1 km,
+/// where the official float32 result itself carries that cancellation error). A point we drop
+/// (behind the camera, beyond the horizon) is a problem when `kept_by_official(flat index,
+/// golden xyz)` says the official code would have pooled it.
+fn geom_points_row(
+    name: &str,
     frustum: &Frustum,
     geom: &HostTensor,
-    vox: Option<&HostTensor>,
-    cfg: &ModelConfig,
+    every: usize,
+    lift: impl Fn(f64, f64, f64) -> Option<nalgebra::Vector3<f64>>,
+    kept_by_official: impl Fn(usize, &[f64]) -> bool,
 ) -> Row {
     let shape = frustum.shape();
-    let (mut worst, mut worst_abs, mut bad_drops) = (0f64, 0f64, 0usize);
-    if geom.f32s.len() != shape.len() * 3 {
-        return Row {
-            name: "geom_xyz".into(),
-            shape: geom.shape.clone(),
-            max_abs: f32::INFINITY,
-            max_scaled: f32::INFINITY,
-            tol: 1.0,
-            bound: 1.0,
-            problem: Some(format!(
-                "golden holds {} values, frustum {} points",
-                geom.f32s.len() / 3,
-                shape.len()
-            )),
-        };
+    let bins: Vec<usize> = (0..shape.bins).step_by(every.max(1)).collect();
+    let plane = shape.rows * shape.cols;
+    let mut row = Row {
+        name: format!("{name} (|Δ| / README tol)"),
+        shape: geom.shape.clone(),
+        max_abs: 0.0,
+        max_scaled: 0.0,
+        tol: 1.0,
+        bound: 1.0,
+        problem: None,
+    };
+    if geom.f32s.len() != bins.len() * plane * 3 {
+        row.max_abs = f32::INFINITY;
+        row.max_scaled = f32::INFINITY;
+        row.problem = Some(format!(
+            "golden holds {} points, our frustum {} (every {every}th of {} bins)",
+            geom.f32s.len() / 3,
+            bins.len() * plane,
+            shape.bins
+        ));
+        return row;
     }
-    let (nx, ny) = (cfg.grid.nx() as i32, cfg.grid.ny() as i32);
-    for b in 0..shape.bins {
+    let (mut worst, mut worst_abs, mut bad_drops) = (0f64, 0f64, 0usize);
+    for (i, &b) in bins.iter().enumerate() {
         for r in 0..shape.rows {
             for c in 0..shape.cols {
-                let flat = shape.flat(b, r, c);
-                let reference: Vec<f64> = geom.f32s[flat * 3..flat * 3 + 3]
+                let at = (i * plane + r * shape.cols + c) * 3;
+                let reference: Vec<f64> = geom.f32s[at..at + 3]
                     .iter()
                     .map(|&v| f64::from(v))
                     .collect();
-                match camera.lift_height(frustum.xs[c], frustum.ys[r], frustum.bins[b]) {
+                match lift(frustum.xs[c], frustum.ys[r], frustum.bins[b]) {
                     Some(p) => {
                         let range = reference[0].hypot(reference[1]);
                         let relative = if range > 1000.0 { 1e-4 } else { 2e-5 };
@@ -179,27 +226,19 @@ fn geom_row(
                         }
                     }
                     None => {
-                        if let Some(v) = vox {
-                            let (x, y) = (v.i32s[flat * 3], v.i32s[flat * 3 + 1]);
-                            if (0..nx).contains(&x) && (0..ny).contains(&y) {
-                                bad_drops += 1;
-                            }
+                        if kept_by_official(shape.flat(b, r, c), &reference) {
+                            bad_drops += 1;
                         }
                     }
                 }
             }
         }
     }
-    Row {
-        name: "geom_xyz (|Δ| / README tol)".into(),
-        shape: geom.shape.clone(),
-        max_abs: worst_abs as f32,
-        max_scaled: worst as f32,
-        tol: 1.0,
-        bound: 1.0,
-        problem: (bad_drops > 0)
-            .then(|| format!("{bad_drops} dropped behind-camera points lie inside the grid")),
-    }
+    row.max_abs = worst_abs as f32;
+    row.max_scaled = worst as f32;
+    row.problem = (bad_drops > 0)
+        .then(|| format!("{bad_drops} dropped behind-camera points lie inside the grid"));
+    row
 }
 
 /// Runs the whole comparison.
@@ -263,19 +302,24 @@ pub fn run(inputs: &ParityInputs) -> Result<ParityReport> {
 
     // Geometry from the golden's float32 mats.
     let geo_cfg = cfg.geometry_config();
-    let k = matrix4(&g, "mats.intrin_mats", gfile)?
-        .fixed_view::<3, 3>(0, 0)
-        .into_owned();
-    let ida = ImageTransform::from_matrix(
-        &matrix4(&g, "mats.ida_mats", gfile)?,
-        geo_cfg.input_width,
-        geo_cfg.input_height,
-    );
-    let bda = matrix4(&g, "mats.bda_mat", gfile)?
-        .fixed_view::<3, 3>(0, 0)
-        .into_owned();
-    let sensor2ego = matrix4(&g, "mats.sensor2ego_mats", gfile)?;
-    let camera = LiftCamera::new(&k, &sensor2ego, ida, bda);
+    let golden_camera = GoldenCamera::from_golden(&g, gfile, &geo_cfg)?;
+    if cfg.model_type != ModelType::Bevheight {
+        let p = plus::run(&cfg, &model, &g, gfile, img, &golden_camera, &device)?;
+        rows.extend(p.rows);
+        report.problems.extend(
+            rows.iter()
+                .filter(|r| !r.ok())
+                .map(|r| format!("tensor `{}` beyond its bound", r.name)),
+        );
+        report.problems.extend(p.problems);
+        report.rows = rows;
+        report.sets = p.sets;
+        return Ok(report);
+    }
+    let GoldenCamera {
+        camera,
+        mlp_input: mlp_values,
+    } = golden_camera;
     let frustum = Frustum::new(
         geo_cfg.input_width,
         geo_cfg.input_height,
@@ -283,7 +327,6 @@ pub fn run(inputs: &ParityInputs) -> Result<ParityReport> {
         &geo_cfg.lifts[0],
     );
     let table = build_table(&camera, &frustum, &geo_cfg.grid, LiftKind::Height);
-    let mlp_values = mlp_input(&k, &ida, &bda, &sensor2ego);
     if let Some(want) = g.get("frustum") {
         let buf = frustum.to_official_buffer();
         let shape = [buf.len() / 4, 4];
@@ -306,7 +349,20 @@ pub fn run(inputs: &ParityInputs) -> Result<ParityReport> {
     }
     let vox = g.get("geom_voxel_int");
     if let Some(geom) = g.get("geom_xyz") {
-        rows.push(geom_row(&camera, &frustum, geom, vox, &cfg));
+        let (nx, ny) = (cfg.grid.nx() as i32, cfg.grid.ny() as i32);
+        rows.push(geom_points_row(
+            "geom_xyz",
+            &frustum,
+            geom,
+            1,
+            |u, v, h| camera.lift_height(u, v, h),
+            |flat, _| {
+                vox.is_some_and(|v| {
+                    let (x, y) = (v.i32s[flat * 3], v.i32s[flat * 3 + 1]);
+                    (0..nx).contains(&x) && (0..ny).contains(&y)
+                })
+            },
+        ));
     }
     let golden_table = vox.map(|v| golden_lift_table(v, &cfg));
     if let Some(gt) = &golden_table {

@@ -20,6 +20,7 @@ mod live_calibration;
 mod malformed_inputs;
 mod model_family;
 mod model_parity;
+mod parity_plus;
 mod plus_torch;
 mod py;
 mod replay_bag;

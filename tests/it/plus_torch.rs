@@ -21,8 +21,6 @@ use bevheight::parity::boxes::compare_boxes;
 use bevheight::parity::golden::{HostTensor, Tensors, read_all};
 use bevheight::parity::rows::{Row, compare, compare_values, print_rows};
 use burn::tensor::{Device, Tensor, TensorData};
-use safetensors::tensor::TensorView;
-use safetensors::{Dtype, SafeTensors};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -270,37 +268,9 @@ fn rewritten(
     edit: impl Fn(&str, Vec<f32>) -> (String, Vec<f32>),
 ) -> PathBuf {
     let src = fixture(&format!("{preset}_state.safetensors"));
-    let bytes = std::fs::read(&src).expect("state dict");
-    let st = SafeTensors::deserialize(&bytes).expect("safetensors");
-    let edited: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = st
-        .tensors()
-        .into_iter()
-        .map(|(name, v)| {
-            if v.dtype() != Dtype::F32 {
-                return (name, v.dtype(), v.shape().to_vec(), v.data().to_vec());
-            }
-            let values = v
-                .data()
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
-            let (key, values) = edit(&name, values);
-            let data = values.iter().flat_map(|x| x.to_le_bytes()).collect();
-            (key, Dtype::F32, v.shape().to_vec(), data)
-        })
-        .collect();
-    let views: Vec<(String, TensorView<'_>)> = edited
-        .iter()
-        .map(|(key, dtype, shape, data)| {
-            (
-                key.clone(),
-                TensorView::new(*dtype, shape.clone(), data).expect("view"),
-            )
-        })
-        .collect();
-    let path = dir.join(format!("{preset}_edited.safetensors"));
-    safetensors::serialize_to_file(views, None, &path).expect("write");
-    path
+    let out = dir.join(format!("{preset}_edited.safetensors"));
+    crate::support::rewrite_safetensors(&src, &out, edit);
+    out
 }
 
 #[test]

@@ -1,6 +1,10 @@
 //! Helpers shared by several integration-test modules.
 
+use std::path::Path;
+
 use bevheight::live::{CameraInfoFields, Roi};
+use safetensors::tensor::TensorView;
+use safetensors::{Dtype, SafeTensors};
 
 /// A valid 1920×1080 CameraInfo with camera matrix `k` (row-major) and zero distortion.
 pub fn camera_info(k: [f64; 9]) -> CameraInfoFields<'static> {
@@ -14,4 +18,42 @@ pub fn camera_info(k: [f64; 9]) -> CameraInfoFields<'static> {
         binning_y: 0,
         roi: Roi::default(),
     }
+}
+
+/// Copies the safetensors file `src` to `out` tensor by tensor; `edit` gets each f32 tensor's
+/// name and values and returns the name and values to write (other dtypes are copied).
+pub fn rewrite_safetensors(
+    src: &Path,
+    out: &Path,
+    edit: impl Fn(&str, Vec<f32>) -> (String, Vec<f32>),
+) {
+    let bytes = std::fs::read(src).expect("safetensors file");
+    let st = SafeTensors::deserialize(&bytes).expect("safetensors");
+    let edited: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = st
+        .tensors()
+        .into_iter()
+        .map(|(name, v)| {
+            if v.dtype() != Dtype::F32 {
+                return (name, v.dtype(), v.shape().to_vec(), v.data().to_vec());
+            }
+            let values = v
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            let (key, values) = edit(&name, values);
+            let data = values.iter().flat_map(|x| x.to_le_bytes()).collect();
+            (key, Dtype::F32, v.shape().to_vec(), data)
+        })
+        .collect();
+    let views: Vec<(String, TensorView<'_>)> = edited
+        .iter()
+        .map(|(key, dtype, shape, data)| {
+            (
+                key.clone(),
+                TensorView::new(*dtype, shape.clone(), data).expect("view"),
+            )
+        })
+        .collect();
+    safetensors::serialize_to_file(views, None, out).expect("write");
 }
