@@ -331,9 +331,10 @@ pub struct BevGridConfig {
 }
 
 impl BevGridConfig {
+    /// The official `LongTensor((hi − lo) / step)` (truncation), the one rule the lift
+    /// tables use too ([`crate::geometry::Axis::cells`]), so model and geometry never disagree.
     fn count(axis: &[f64; 3]) -> usize {
-        // Official: LongTensor((hi - lo) / step) (truncation); the epsilon absorbs 102.4/0.8.
-        ((axis[1] - axis[0]) / axis[2] + 1e-6).floor() as usize
+        crate::geometry::Axis::new(axis[0], axis[1], axis[2]).cells()
     }
     /// Cells along x (columns).
     pub fn nx(&self) -> usize {
@@ -1036,6 +1037,27 @@ mod tests {
         assert_eq!(cfg.feature_size(), (54, 96));
         assert_eq!(cfg.bev_backbone.stage_channels(), vec![160, 320, 640]);
         assert_eq!(cfg.head.num_classes(), vec![1, 2, 2, 1, 2, 2]);
+    }
+
+    #[test]
+    fn grid_cells_follow_the_official_truncation_like_the_lift_tables() {
+        // 0.3 / 0.1 = 2.9999999999999996: the official LongTensor gives 2 cells.
+        let grid = BevGridConfig {
+            x: [0.0, 0.3, 0.1],
+            y: [-51.2, 51.2, 0.8],
+            z: [-5.0, 3.0, 8.0],
+        };
+        assert_eq!((grid.nx(), grid.ny(), grid.nz()), (2, 128, 1));
+        assert_eq!(crate::geometry::Axis::new(0.0, 0.3, 0.1).cells(), grid.nx());
+        for (name, text) in PRESETS {
+            let cfg = ModelConfig::from_yaml(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let geo = cfg.geometry_config().grid;
+            assert_eq!(
+                (cfg.grid.nx(), cfg.grid.ny()),
+                (geo.x.cells(), geo.y.cells()),
+                "{name}"
+            );
+        }
     }
 
     #[test]
