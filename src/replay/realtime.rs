@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use futures::StreamExt;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::qos::Durability;
 use ros2_client::{
     Context, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Subscription,
 };
@@ -38,6 +38,7 @@ use crate::msgs::tf2_msgs::TFMessage;
 use crate::msgs::vision_msgs::{Detection3DArray, LabelInfo};
 use crate::msgs::visualization_msgs::MarkerArray;
 use crate::msgs::{MessageType, RosMessage, cdr};
+use crate::ros::node::qos;
 
 /// Everything that can stop a realtime replay.
 #[derive(Debug, thiserror::Error)]
@@ -130,11 +131,12 @@ impl RecordTopic {
                 }
             }
         };
-        if !SUPPORTED.contains(&message_type.name) {
+        if !supported(message_type.name) {
             return Err(format!(
-                "{text:?}: {} cannot be recorded (supported: {})",
-                message_type.name,
-                SUPPORTED.join(", ")
+                "{text:?}: {} cannot be recorded (the types of msg/ with a header or a \
+                 single value: Detection3DArray, MarkerArray, DiagnosticArray, LabelInfo, \
+                 Float64, Image, CompressedImage, CameraInfo, TFMessage, Clock)",
+                message_type.name
             ));
         }
         Ok(Self {
@@ -186,37 +188,31 @@ pub struct RealtimeSummary {
     pub playback_s: f64,
 }
 
-/// The types the player publishes and records.
-const SUPPORTED: [&str; 10] = [
-    Image::TYPE.name,
-    CompressedImage::TYPE.name,
-    CameraInfo::TYPE.name,
-    TFMessage::TYPE.name,
-    Detection3DArray::TYPE.name,
-    MarkerArray::TYPE.name,
-    DiagnosticArray::TYPE.name,
-    LabelInfo::TYPE.name,
-    Float64::TYPE.name,
-    Clock::TYPE.name,
-];
+/// Runs `$body` with `$t` the generated type named `$name` (one of the types the player
+/// publishes and records), giving `Some(body)`, or `None` for any other name.
+macro_rules! with_supported_type {
+    ($name:expr, $t:ident => $body:expr) => {
+        with_supported_type!(@each $name, $t, $body; Image, CompressedImage, CameraInfo,
+            TFMessage, Detection3DArray, MarkerArray, DiagnosticArray, LabelInfo, Float64, Clock)
+    };
+    (@each $name:expr, $t:ident, $body:expr; $($ty:ident),*) => {{
+        let name: &str = $name;
+        $(if name == <$ty>::TYPE.name {
+            type $t = $ty;
+            Some($body)
+        } else)* {
+            None
+        }
+    }};
+}
+
+/// Whether the player can publish and record the type `name`.
+fn supported(name: &str) -> bool {
+    with_supported_type!(name, T => T::TYPE.name).is_some()
+}
 
 fn is_image(type_name: &str) -> bool {
     type_name == Image::TYPE.name || type_name == CompressedImage::TYPE.name
-}
-
-fn qos(reliable: bool, durability: Durability, depth: usize) -> QosProfile {
-    QosProfile {
-        reliability: if reliable {
-            Reliability::Reliable {
-                when_full: WhenFull::Wait(Duration::from_millis(100)),
-            }
-        } else {
-            Reliability::BestEffort
-        },
-        durability,
-        history: History::KeepLast { depth },
-        ..QosProfile::subscription_default()
-    }
 }
 
 /// The QoS the player offers on `topic`: `/tf_static` latched (reliable, transient local, every
@@ -290,26 +286,7 @@ fn outlet(
     q: &QosProfile,
 ) -> Option<Result<Box<dyn Outlet>, RealtimeError>> {
     let ty = MessageType::find(type_name)?;
-    macro_rules! dispatch {
-        ($($t:ty),*) => {
-            $(if ty.name == <$t>::TYPE.name {
-                return Some(typed_outlet::<$t>(node, name, q));
-            })*
-        };
-    }
-    dispatch!(
-        Image,
-        CompressedImage,
-        CameraInfo,
-        TFMessage,
-        Detection3DArray,
-        MarkerArray,
-        DiagnosticArray,
-        LabelInfo,
-        Float64,
-        Clock
-    );
-    None
+    with_supported_type!(ty.name, T => typed_outlet::<T>(node, name, q))
 }
 
 /// The simulated time line: the bag's first log time when playback starts, advancing at
@@ -420,31 +397,17 @@ fn recorder(
     epoch: Instant,
 ) -> Result<(), RealtimeError> {
     let args = (index, topic.name.as_str());
-    macro_rules! dispatch {
-        ($($t:ty),*) => {
-            $(if topic.message_type.name == <$t>::TYPE.name {
-                return spawn_recorder::<$t>(node, runtime, args, tx, clock, arrivals, epoch);
-            })*
-        };
-    }
-    dispatch!(
-        Image,
-        CompressedImage,
-        CameraInfo,
-        TFMessage,
-        Detection3DArray,
-        MarkerArray,
-        DiagnosticArray,
-        LabelInfo,
-        Float64,
-        Clock
-    );
-    Err(RealtimeError::Flag {
-        flag: "--record",
-        message: format!(
-            "{}: type {} cannot be recorded",
-            topic.name, topic.message_type.name
-        ),
+    with_supported_type!(topic.message_type.name, T => {
+        spawn_recorder::<T>(node, runtime, args, tx, clock, arrivals, epoch)
+    })
+    .unwrap_or_else(|| {
+        Err(RealtimeError::Flag {
+            flag: "--record",
+            message: format!(
+                "{}: type {} cannot be recorded",
+                topic.name, topic.message_type.name
+            ),
+        })
     })
 }
 
@@ -804,7 +767,7 @@ mod tests {
     fn tf_static_is_offered_latched_with_every_message_kept() {
         let q = offered_qos("/tf_static", Some(3));
         assert_eq!(q.durability, Durability::TransientLocal);
-        assert_eq!(q.history, History::KeepLast { depth: 3 });
+        assert_eq!(q.history, ros2_client::qos::History::KeepLast { depth: 3 });
         assert_eq!(
             offered_qos("/camera/image", Some(3)).durability,
             Durability::Volatile

@@ -131,7 +131,8 @@ impl SharedInputs {
     }
 }
 
-fn qos(reliable: bool, durability: Durability, depth: usize) -> QosProfile {
+/// A keep-last profile: reliable (writers wait up to 20 ms when full) or best effort.
+pub(crate) fn qos(reliable: bool, durability: Durability, depth: usize) -> QosProfile {
     QosProfile {
         reliability: if reliable {
             Reliability::Reliable {
