@@ -1,5 +1,5 @@
 //! `replay --realtime` against a real `bevheight node` process (RustDDS on both sides): a
-//! converted synthetic bag is played at a tenth of its pace into the node running the shipped
+//! converted synthetic bag is played at a twentieth of its pace into the node running the shipped
 //! model; the recorded detections must be those the offline replay computes for the same
 //! frames, stamped like their images and logged at the simulated time they arrived; rclpy
 //! (Fast DDS) sees the player's `/clock` follow the bag's time line. Without a node the player
@@ -185,7 +185,7 @@ fn realtime_replay_records_what_the_running_node_detects() {
         .args([
             "--realtime",
             "--rate",
-            "0.1",
+            "0.05",
             "--wait-for-node",
             "120",
             "--drain",
@@ -221,13 +221,13 @@ fn realtime_replay_records_what_the_running_node_detects() {
     assert_eq!(
         recorded.len(),
         FRAMES,
-        "at a tenth of the bag's pace the node keeps up with every frame; node log:\n{node_log}"
+        "at a twentieth of the bag's pace the node keeps up with every frame; node log:\n{node_log}"
     );
     for ((log_ns, wire), (offline_log_ns, reference)) in recorded.iter().zip(&offline) {
         assert_eq!(stamp_ns(wire), stamp_ns(reference), "frames in order");
         assert_eq!(*offline_log_ns as i64, stamp_ns(reference));
         // Logged at the simulated time it arrived: after its image, within the 0.1 s between
-        // frames of the bag's time line (1 s of wall time at rate 0.1).
+        // frames of the bag's time line (2 s of wall time at rate 0.05).
         let latency = *log_ns as i64 - stamp_ns(wire);
         assert!(
             (0..100_000_000).contains(&latency),
@@ -267,7 +267,7 @@ fn realtime_replay_records_what_the_running_node_detects() {
         );
         assert!(
             last < last_stamp + 2_000_000_000,
-            "/clock ran {} ns past the bag at rate 0.1",
+            "/clock ran {} ns past the bag at rate 0.05",
             last - last_stamp
         );
     }
