@@ -110,8 +110,12 @@ impl LiftTable {
 pub struct CellSorter {
     nx: usize,
     ny: usize,
-    /// `counts[c + 1]` = points in cell `c`.
+    /// `counts[c + 1]` = points in cell `c` (with `odd`, of the points at odd chunk offsets).
     counts: Vec<u32>,
+    /// The counts of the points at odd offsets of each chunk, kept apart so that neighbouring
+    /// points in one cell do not wait on each other's increment; summed into `counts` before
+    /// placing.
+    odd: Vec<u32>,
 }
 
 impl CellSorter {
@@ -121,6 +125,7 @@ impl CellSorter {
             nx,
             ny,
             counts: vec![0; nx * ny + 1],
+            odd: vec![0; nx * ny + 1],
         }
     }
 
@@ -129,23 +134,34 @@ impl CellSorter {
     /// # Panics
     /// If a kept cell is outside the grid.
     pub fn count(&mut self, cells: &[u32]) {
-        let n_cells = self.nx * self.ny;
-        for &cell in cells {
-            if cell != DROPPED {
-                assert!(
-                    (cell as usize) < n_cells,
-                    "cell {cell} outside {}×{} grid",
-                    self.nx,
-                    self.ny
-                );
-                self.counts[cell as usize + 1] += 1;
-            }
+        let pairs = cells.chunks_exact(2);
+        let rest = pairs.remainder();
+        for pair in pairs {
+            Self::count_one(&mut self.counts, self.nx, self.ny, pair[0]);
+            Self::count_one(&mut self.odd, self.nx, self.ny, pair[1]);
+        }
+        for &cell in rest {
+            Self::count_one(&mut self.counts, self.nx, self.ny, cell);
+        }
+    }
+
+    #[inline(always)]
+    fn count_one(counts: &mut [u32], nx: usize, ny: usize, cell: u32) {
+        if cell != DROPPED {
+            assert!(
+                (cell as usize) < nx * ny,
+                "cell {cell} outside {nx}×{ny} grid"
+            );
+            counts[cell as usize + 1] += 1;
         }
     }
 
     /// Turns the counts into run starts, ready to place the points.
     pub fn into_scatter(mut self) -> CellScatter {
         let n_cells = self.nx * self.ny;
+        for (c, odd) in self.counts.iter_mut().zip(&self.odd) {
+            *c += odd;
+        }
         let mut interval_starts = Vec::new();
         let mut occupied = Vec::new();
         for c in 0..n_cells {
@@ -181,17 +197,30 @@ pub struct CellScatter {
 
 impl CellScatter {
     /// Places one chunk whose first point has flat index `first`; chunks must come in the
-    /// order and with the contents they were counted with.
+    /// order and with the contents they were counted with. A run of consecutive points in one
+    /// cell takes consecutive slots in one step.
     ///
     /// # Panics
     /// If the chunk holds more points of a cell than were counted.
     pub fn place(&mut self, first: usize, cells: &[u32]) {
-        for (offset, &cell) in cells.iter().enumerate() {
+        let n = cells.len();
+        let mut start = 0;
+        while start < n {
+            let cell = cells[start];
+            let mut end = start + 1;
             if cell != DROPPED {
+                while end < n && cells[end] == cell {
+                    end += 1;
+                }
                 let slot = &mut self.next[cell as usize];
-                self.point_index[*slot as usize] = (first + offset) as u32;
-                *slot += 1;
+                let at = *slot as usize;
+                let run = &mut self.point_index[at..at + (end - start)];
+                for (offset, index) in (first + start..).zip(run) {
+                    *index = offset as u32;
+                }
+                *slot += (end - start) as u32;
             }
+            start = end;
         }
     }
 

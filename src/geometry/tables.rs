@@ -56,10 +56,10 @@ pub fn frustum_cells(
     for (b, &bin) in frustum.bins.iter().enumerate() {
         let out = &mut cells[b * pixels..(b + 1) * pixels];
         match kind {
-            LiftKind::Height => height_bin_cells(&rays, centre, bin, &bounds, out),
+            LiftKind::Height => height_bin_cells(rays.view(0..pixels), centre, bin, &bounds, out),
             LiftKind::Depth => {
                 if bin > 0.0 {
-                    depth_bin_cells(&rays, centre, bin, &bounds, out);
+                    depth_bin_cells(rays.view(0..pixels), centre, bin, &bounds, out);
                 }
             }
         }
@@ -91,6 +91,114 @@ impl RaysSoa {
         self.z.push(ray.z);
         self.inv_z.push(1.0 / ray.z);
     }
+
+    /// The rays of pixels `range`.
+    fn view(&self, range: std::ops::Range<usize>) -> RaysView<'_> {
+        RaysView {
+            x: &self.x[range.clone()],
+            y: &self.y[range.clone()],
+            z: &self.z[range.clone()],
+            inv_z: &self.inv_z[range],
+        }
+    }
+}
+
+/// A run of pixels' rays out of a [`RaysSoa`].
+#[derive(Clone, Copy)]
+struct RaysView<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    z: &'a [f64],
+    inv_z: &'a [f64],
+}
+
+/// Each frustum row's ray bounds (min and max of `x`, `y`, `z`, `1/z` over its pixels), for
+/// culling whole rows of a bin; NaN for a row with a non-finite component, which is never
+/// culled.
+struct RowBounds {
+    lo: Vec<[f64; 4]>,
+    hi: Vec<[f64; 4]>,
+}
+
+impl RowBounds {
+    fn new(rays: &RaysSoa, rows: usize, cols: usize) -> Self {
+        let (mut lo, mut hi) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
+        for r in 0..rows {
+            let view = rays.view(r * cols..(r + 1) * cols);
+            let mut row_lo = [f64::INFINITY; 4];
+            let mut row_hi = [f64::NEG_INFINITY; 4];
+            let mut finite = true;
+            for (k, comp) in [view.x, view.y, view.z, view.inv_z].into_iter().enumerate() {
+                for &v in comp {
+                    finite &= v.is_finite();
+                    row_lo[k] = row_lo[k].min(v);
+                    row_hi[k] = row_hi[k].max(v);
+                }
+            }
+            if !finite {
+                row_lo = [f64::NAN; 4];
+                row_hi = [f64::NAN; 4];
+            }
+            lo.push(row_lo);
+            hi.push(row_hi);
+        }
+        Self { lo, hi }
+    }
+
+    /// True when no pixel of row `r` has a kept point in bin `bin`.
+    ///
+    /// Exact, not a heuristic: rounded `+`, `−` and `×` by a constant are monotone, so the
+    /// bounds pushed through the same operations as [`height_bin_cells_generic`] and
+    /// [`depth_bin_cells_generic`] bound every point's rounded coordinates.
+    fn culls(
+        &self,
+        r: usize,
+        centre: nalgebra::Vector3<f64>,
+        bin: f64,
+        kind: LiftKind,
+        bounds: &CellBounds,
+    ) -> bool {
+        let (lo, hi) = (self.lo[r], self.hi[r]);
+        let c = [centre.x, centre.y, centre.z];
+        let (mut p_lo, mut p_hi) = ([0.0; 3], [0.0; 3]);
+        match kind {
+            LiftKind::Depth => {
+                if bin.is_nan() || bin <= 0.0 {
+                    return true;
+                }
+                for a in 0..3 {
+                    p_lo[a] = c[a] + lo[a] * bin;
+                    p_hi[a] = c[a] + hi[a] * bin;
+                }
+            }
+            LiftKind::Height => {
+                let dh = bin - centre.z;
+                let (t_lo, t_hi) = product_bounds(dh, dh, lo[3], hi[3]);
+                if t_hi <= 0.0 {
+                    return true;
+                }
+                for a in 0..3 {
+                    let (q_lo, q_hi) = product_bounds(lo[a], hi[a], t_lo, t_hi);
+                    p_lo[a] = c[a] + q_lo;
+                    p_hi[a] = c[a] + q_hi;
+                }
+            }
+        }
+        bounds.all_outside(p_lo, p_hi)
+    }
+}
+
+/// Bounds of the rounded product `a·b` over `a ∈ [a0, a1]`, `b ∈ [b0, b1]`: the exact product
+/// is extreme at a corner and rounding is monotone. NaN bounds where a corner is NaN.
+fn product_bounds(a0: f64, a1: f64, b0: f64, b1: f64) -> (f64, f64) {
+    let p = [a0 * b0, a0 * b1, a1 * b0, a1 * b1];
+    if p.iter().any(|v| v.is_nan()) {
+        return (f64::NAN, f64::NAN);
+    }
+    (
+        p[0].min(p[1]).min(p[2]).min(p[3]),
+        p[0].max(p[1]).max(p[2]).max(p[3]),
+    )
 }
 
 /// The grid's indexing constants, flattened for the branch-free loops. The arithmetic is the
@@ -138,6 +246,20 @@ impl CellBounds {
     }
 }
 
+impl CellBounds {
+    /// True when every point with coordinates in `[lo, hi]` (per axis) is dropped by
+    /// [`CellBounds::cell`]: the scaling is monotone under rounding, so the scaled ends bound
+    /// the scaled points. NaN never proves anything.
+    fn all_outside(&self, lo: [f64; 3], hi: [f64; 3]) -> bool {
+        (0..3).any(|k| {
+            let a = (lo[k] - self.lower[k]) * self.inv_step[k];
+            let b = (hi[k] - self.lower[k]) * self.inv_step[k];
+            let (s_min, s_max) = if a <= b { (a, b) } else { (b, a) };
+            !a.is_nan() && !b.is_nan() && (s_max <= -1.0 || s_min >= self.cells[k])
+        })
+    }
+}
+
 /// `s` clamped to `[0, cells − 1]` (NaN → 0) and truncated toward zero.
 #[inline(always)]
 fn to_index(s: f64, cells: f64) -> i32 {
@@ -163,7 +285,7 @@ macro_rules! dispatch {
 
 /// One height bin over every pixel (see [`height_bin_cells_generic`]).
 fn height_bin_cells(
-    rays: &RaysSoa,
+    rays: RaysView<'_>,
     centre: nalgebra::Vector3<f64>,
     bin: f64,
     bounds: &CellBounds,
@@ -184,7 +306,7 @@ fn height_bin_cells(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn height_bin_cells_avx2(
-    rays: &RaysSoa,
+    rays: RaysView<'_>,
     centre: nalgebra::Vector3<f64>,
     bin: f64,
     bounds: &CellBounds,
@@ -195,7 +317,7 @@ fn height_bin_cells_avx2(
 
 /// One depth bin over every pixel (see [`depth_bin_cells_generic`]).
 fn depth_bin_cells(
-    rays: &RaysSoa,
+    rays: RaysView<'_>,
     centre: nalgebra::Vector3<f64>,
     d: f64,
     bounds: &CellBounds,
@@ -216,7 +338,7 @@ fn depth_bin_cells(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn depth_bin_cells_avx2(
-    rays: &RaysSoa,
+    rays: RaysView<'_>,
     centre: nalgebra::Vector3<f64>,
     d: f64,
     bounds: &CellBounds,
@@ -229,7 +351,7 @@ fn depth_bin_cells_avx2(
 /// `t = (bin − c_z)/r_z` (as [`lift_ray_height_inv`]); `t` must be positive and finite.
 #[inline(always)]
 fn height_bin_cells_generic(
-    rays: &RaysSoa,
+    rays: RaysView<'_>,
     centre: nalgebra::Vector3<f64>,
     bin: f64,
     bounds: &CellBounds,
@@ -251,7 +373,7 @@ fn height_bin_cells_generic(
 /// One depth bin (`d > 0`) over every pixel: `C + d·ray`.
 #[inline(always)]
 fn depth_bin_cells_generic(
-    rays: &RaysSoa,
+    rays: RaysView<'_>,
     centre: nalgebra::Vector3<f64>,
     d: f64,
     bounds: &CellBounds,
@@ -267,10 +389,70 @@ fn depth_bin_cells_generic(
     }
 }
 
+/// The cells of the given rows of one bin (`rows` lists row indices; each row is `cols`
+/// pixels), written row after row into `out`.
+fn rows_cells(
+    rays: &RaysSoa,
+    centre: nalgebra::Vector3<f64>,
+    bin: f64,
+    kind: LiftKind,
+    bounds: &CellBounds,
+    (rows, cols): (&[u32], usize),
+    out: &mut [u32],
+) {
+    dispatch!(
+        rows_cells_generic,
+        rows_cells_avx2,
+        rays,
+        centre,
+        bin,
+        kind,
+        bounds,
+        (rows, cols),
+        out
+    )
+}
+
+/// [`rows_cells_generic`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn rows_cells_avx2(
+    rays: &RaysSoa,
+    centre: nalgebra::Vector3<f64>,
+    bin: f64,
+    kind: LiftKind,
+    bounds: &CellBounds,
+    rows: (&[u32], usize),
+    out: &mut [u32],
+) {
+    rows_cells_generic(rays, centre, bin, kind, bounds, rows, out);
+}
+
+/// See [`rows_cells`]: the per-bin loops of [`frustum_cells`], row by row.
+#[inline(always)]
+fn rows_cells_generic(
+    rays: &RaysSoa,
+    centre: nalgebra::Vector3<f64>,
+    bin: f64,
+    kind: LiftKind,
+    bounds: &CellBounds,
+    (rows, cols): (&[u32], usize),
+    out: &mut [u32],
+) {
+    for (&r, out) in rows.iter().zip(out.chunks_exact_mut(cols)) {
+        let view = rays.view(r as usize * cols..(r as usize + 1) * cols);
+        match kind {
+            LiftKind::Height => height_bin_cells_generic(view, centre, bin, bounds, out),
+            LiftKind::Depth => depth_bin_cells_generic(view, centre, bin, bounds, out),
+        }
+    }
+}
+
 /// Builds the lift table of one lift (height or depth) for a fixed camera, frustum and grid.
 ///
-/// The cells are computed one bin at a time into a buffer that stays in cache, twice (count,
-/// then place): recomputing is cheaper than writing and re-reading every point's cell.
+/// Rows of a bin that provably hold no kept point (every pixel outside the grid or past the
+/// horizon, shown from the row's ray bounds) are skipped without computing them. The cells of
+/// the other rows are computed once, kept row after row, counted, then placed.
 pub fn build_table(
     camera: &LiftCamera,
     frustum: &Frustum,
@@ -282,7 +464,11 @@ pub fn build_table(
         return LiftTable::from_cell_slice(frustum.shape(), grid.nx(), grid.ny(), &cells);
     }
     let shape = frustum.shape();
-    let pixels = shape.rows * shape.cols;
+    let (rows, cols) = (shape.rows, shape.cols);
+    let pixels = rows * cols;
+    if pixels == 0 {
+        return LiftTable::from_cell_slice(shape, grid.nx(), grid.ny(), &[]);
+    }
     let mut rays = RaysSoa::with_capacity(pixels);
     for &v in &frustum.ys {
         for &u in &frustum.xs {
@@ -291,21 +477,35 @@ pub fn build_table(
     }
     let centre = camera.centre();
     let bounds = CellBounds::new(grid);
-    let mut buf = vec![DROPPED; pixels];
-    let bin_cells = |bin: f64, buf: &mut [u32]| match kind {
-        LiftKind::Height => height_bin_cells(&rays, centre, bin, &bounds, buf),
-        LiftKind::Depth if bin > 0.0 => depth_bin_cells(&rays, centre, bin, &bounds, buf),
-        LiftKind::Depth => buf.fill(DROPPED),
-    };
-    let mut sorter = CellSorter::new(grid.nx(), grid.ny());
+    let row_bounds = RowBounds::new(&rays, rows, cols);
+    // The rows of each bin that may hold kept points; bin `b`'s are
+    // `live[live_at[b]..live_at[b + 1]]`.
+    let row_ids = u32::try_from(rows).expect("invariant: frustum rows fit u32");
+    let mut live = Vec::new();
+    let mut live_at = Vec::with_capacity(shape.bins + 1);
+    live_at.push(0);
     for &bin in &frustum.bins {
-        bin_cells(bin, &mut buf);
-        sorter.count(&buf);
+        live.extend(
+            (0..row_ids).filter(|&r| !row_bounds.culls(r as usize, centre, bin, kind, &bounds)),
+        );
+        live_at.push(live.len());
     }
-    let mut scatter = sorter.into_scatter();
+    let mut cells = Vec::with_capacity(live.len() * cols);
+    let mut buf = vec![DROPPED; pixels];
     for (b, &bin) in frustum.bins.iter().enumerate() {
-        bin_cells(bin, &mut buf);
-        scatter.place(b * pixels, &buf);
+        let bin_rows = &live[live_at[b]..live_at[b + 1]];
+        let out = &mut buf[..bin_rows.len() * cols];
+        rows_cells(&rays, centre, bin, kind, &bounds, (bin_rows, cols), out);
+        cells.extend_from_slice(out);
+    }
+    let mut sorter = CellSorter::new(grid.nx(), grid.ny());
+    sorter.count(&cells);
+    let mut scatter = sorter.into_scatter();
+    for b in 0..shape.bins {
+        for i in live_at[b]..live_at[b + 1] {
+            let first = shape.flat(b, live[i] as usize, 0);
+            scatter.place(first, &cells[i * cols..(i + 1) * cols]);
+        }
     }
     scatter.finish(shape)
 }
