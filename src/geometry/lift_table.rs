@@ -197,37 +197,31 @@ pub struct CellScatter {
 
 impl CellScatter {
     /// Places one chunk whose first point has flat index `first`; chunks must come in the
-    /// order and with the contents they were counted with. A run of consecutive points in one
-    /// cell takes consecutive slots in one step.
+    /// order and with the contents they were counted with.
     ///
     /// # Panics
     /// If the chunk holds more points of a cell than were counted.
     pub fn place(&mut self, first: usize, cells: &[u32]) {
-        let n = cells.len();
-        let mut start = 0;
-        while start < n {
-            let cell = cells[start];
-            let mut end = start + 1;
+        for (offset, &cell) in cells.iter().enumerate() {
             if cell != DROPPED {
-                while end < n && cells[end] == cell {
-                    end += 1;
-                }
                 let slot = &mut self.next[cell as usize];
-                let at = *slot as usize;
-                let run = &mut self.point_index[at..at + (end - start)];
-                for (offset, index) in (first + start..).zip(run) {
-                    *index = offset as u32;
-                }
-                *slot += (end - start) as u32;
+                self.point_index[*slot as usize] = (first + offset) as u32;
+                *slot += 1;
             }
-            start = end;
         }
     }
 
     /// The table, with `cell_index` written run by run.
     pub fn finish(self, frustum: FrustumShape) -> LiftTable {
         let kept = self.point_index.len();
-        let mut cell_index = Vec::with_capacity(kept);
+        self.finish_into(frustum, Vec::with_capacity(kept))
+    }
+
+    /// [`CellScatter::finish`] writing `cell_index` into `buffer` (cleared first), so that a
+    /// builder can hand over memory it already touched instead of fresh pages.
+    pub fn finish_into(self, frustum: FrustumShape, buffer: Vec<u32>) -> LiftTable {
+        let mut cell_index = buffer;
+        cell_index.clear();
         for (run, &cell) in self.interval_starts.windows(2).zip(&self.occupied) {
             cell_index.resize(run[1] as usize, cell);
         }

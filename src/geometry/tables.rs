@@ -507,7 +507,8 @@ pub fn build_table(
             scatter.place(first, &cells[i * cols..(i + 1) * cols]);
         }
     }
-    scatter.finish(shape)
+    // The cells are placed: their memory, already paged in, takes the cell index.
+    scatter.finish_into(shape, cells)
 }
 
 /// True when `m` is exactly the identity (skips the BEV-augmentation multiply).
