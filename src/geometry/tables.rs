@@ -515,3 +515,80 @@ pub fn build_table(
 pub(crate) fn is_identity(m: &Matrix3<f64>) -> bool {
     *m == Matrix3::identity()
 }
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
+
+    use super::*;
+    use crate::geometry::{Axis, BinSpec, ImageTransform};
+
+    /// A 1280×720 camera at 6 m, pitched down by `pitch_deg` and turned by `yaw_deg`.
+    fn camera(pitch_deg: f64, yaw_deg: f64) -> LiftCamera {
+        let (s, c) = pitch_deg.to_radians().sin_cos();
+        let right = Vector3::new(0.0, -1.0, 0.0);
+        let down = Vector3::new(-s, 0.0, -c);
+        let forward = Vector3::new(c, 0.0, -s);
+        let yaw = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians());
+        let rotation = yaw * Matrix3::from_columns(&[right, down, forward]);
+        let mut camera_to_road = Matrix4::identity();
+        camera_to_road
+            .fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&rotation);
+        camera_to_road
+            .fixed_view_mut::<3, 1>(0, 3)
+            .copy_from(&Vector3::new(0.5, -0.3, 6.0));
+        let k = Matrix3::new(1000.0, 0.0, 640.0, 0.0, 1002.0, 360.0, 0.0, 0.0, 1.0);
+        LiftCamera::new(
+            &k,
+            &camera_to_road,
+            ImageTransform::identity(1280, 720),
+            Matrix3::identity(),
+        )
+    }
+
+    #[test]
+    fn culled_build_equals_the_per_point_cells() {
+        let grids = [
+            BevGrid::dair_102_128(),
+            BevGrid {
+                x: Axis::new(10.0, 20.0, 0.25),
+                y: Axis::new(-3.0, 5.0, 0.5),
+                z: Axis::new(-1.5, -0.5, 1.0),
+            },
+            BevGrid {
+                x: Axis::new(60.0, 90.0, 1.0),
+                y: Axis::new(-40.0, 10.0, 1.0),
+                z: Axis::new(-5.0, 3.0, 8.0),
+            },
+        ];
+        // Heights below, at and above the camera (6 m); depths at, below and above zero.
+        let lifts = [
+            (
+                LiftKind::Height,
+                vec![-2.5, -1.0, -0.3, 0.0, 2.0, 6.0, 9.0, f64::NAN],
+            ),
+            (
+                LiftKind::Depth,
+                vec![-1.0, 0.0, 0.5, 3.0, 12.5, 40.0, 95.0, f64::NAN],
+            ),
+        ];
+        let mut kept = 0;
+        for (pitch, yaw) in [(10.0, 0.0), (30.0, 35.0), (15.0, -150.0), (-5.0, 90.0)] {
+            let camera = camera(pitch, yaw);
+            for grid in &grids {
+                for (kind, bins) in &lifts {
+                    let mut frustum = Frustum::new(1280, 720, 16, &BinSpec::dair_height());
+                    frustum.bins.clone_from(bins);
+                    let table = build_table(&camera, &frustum, grid, *kind);
+                    let cells = frustum_cells(&camera, &frustum, grid, *kind);
+                    let expected =
+                        LiftTable::from_cell_slice(frustum.shape(), grid.nx(), grid.ny(), &cells);
+                    assert_eq!(table, expected, "pitch {pitch} yaw {yaw} {kind:?} {grid:?}");
+                    kept += table.kept();
+                }
+            }
+        }
+        assert!(kept > 10_000, "only {kept} kept points over all cases");
+    }
+}
