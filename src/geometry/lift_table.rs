@@ -110,8 +110,12 @@ impl LiftTable {
 pub struct CellSorter {
     nx: usize,
     ny: usize,
-    /// `counts[c + 1]` = points in cell `c`.
+    /// `counts[c + 1]` = points in cell `c` (with `odd`, of the points at odd chunk offsets).
     counts: Vec<u32>,
+    /// The counts of the points at odd offsets of each chunk, kept apart so that neighbouring
+    /// points in one cell do not wait on each other's increment; summed into `counts` before
+    /// placing.
+    odd: Vec<u32>,
 }
 
 impl CellSorter {
@@ -121,6 +125,7 @@ impl CellSorter {
             nx,
             ny,
             counts: vec![0; nx * ny + 1],
+            odd: vec![0; nx * ny + 1],
         }
     }
 
@@ -129,23 +134,34 @@ impl CellSorter {
     /// # Panics
     /// If a kept cell is outside the grid.
     pub fn count(&mut self, cells: &[u32]) {
-        let n_cells = self.nx * self.ny;
-        for &cell in cells {
-            if cell != DROPPED {
-                assert!(
-                    (cell as usize) < n_cells,
-                    "cell {cell} outside {}×{} grid",
-                    self.nx,
-                    self.ny
-                );
-                self.counts[cell as usize + 1] += 1;
-            }
+        let pairs = cells.chunks_exact(2);
+        let rest = pairs.remainder();
+        for pair in pairs {
+            Self::count_one(&mut self.counts, self.nx, self.ny, pair[0]);
+            Self::count_one(&mut self.odd, self.nx, self.ny, pair[1]);
+        }
+        for &cell in rest {
+            Self::count_one(&mut self.counts, self.nx, self.ny, cell);
+        }
+    }
+
+    #[inline(always)]
+    fn count_one(counts: &mut [u32], nx: usize, ny: usize, cell: u32) {
+        if cell != DROPPED {
+            assert!(
+                (cell as usize) < nx * ny,
+                "cell {cell} outside {nx}×{ny} grid"
+            );
+            counts[cell as usize + 1] += 1;
         }
     }
 
     /// Turns the counts into run starts, ready to place the points.
     pub fn into_scatter(mut self) -> CellScatter {
         let n_cells = self.nx * self.ny;
+        for (c, odd) in self.counts.iter_mut().zip(&self.odd) {
+            *c += odd;
+        }
         let mut interval_starts = Vec::new();
         let mut occupied = Vec::new();
         for c in 0..n_cells {
@@ -198,7 +214,14 @@ impl CellScatter {
     /// The table, with `cell_index` written run by run.
     pub fn finish(self, frustum: FrustumShape) -> LiftTable {
         let kept = self.point_index.len();
-        let mut cell_index = Vec::with_capacity(kept);
+        self.finish_into(frustum, Vec::with_capacity(kept))
+    }
+
+    /// [`CellScatter::finish`] writing `cell_index` into `buffer` (cleared first), so that a
+    /// builder can hand over memory it already touched instead of fresh pages.
+    pub fn finish_into(self, frustum: FrustumShape, buffer: Vec<u32>) -> LiftTable {
+        let mut cell_index = buffer;
+        cell_index.clear();
         for (run, &cell) in self.interval_starts.windows(2).zip(&self.occupied) {
             cell_index.resize(run[1] as usize, cell);
         }
