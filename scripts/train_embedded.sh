@@ -1,8 +1,10 @@
 #!/bin/sh
 # Reproduces the embedded model (models/bevheight_synth_tiny.bpk) and its depth-based twin
-# (same size, same command, seed and budget) for the robustness table. Each run takes about
-# an hour of one CPU core of a 2-core machine (flex backend, `RAYON_NUM_THREADS=1`; flex
-# scales poorly past one core on this network, so the two runs go side by side).
+# (same size, same command, seed and budget for stage 1) for the robustness table. Stage 1
+# takes about an hour of one CPU core of a 2-core machine per model (flex backend,
+# `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
+# side by side); stages 2-4 fine-tune the height model on fresh scenes (about 2.5 h of one
+# core), see models/README.md.
 #
 #   scripts/train_embedded.sh [WORK_DIR]
 set -eu
@@ -17,6 +19,22 @@ for preset in bevheight_synth_tiny bevdepth_synth_tiny; do
 done
 wait
 for preset in bevheight_synth_tiny bevdepth_synth_tiny; do
-  $BIN import "$WORK/$preset/checkpoints/epoch-0020" -o "$WORK/$preset.bpk"
+  $BIN import "$WORK/$preset/checkpoints/epoch-0020" -o "$WORK/$preset-stage1.bpk"
 done
-echo "packages: $WORK/bevheight_synth_tiny.bpk $WORK/bevdepth_synth_tiny.bpk"
+# Stages 2-4: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
+# 5 870 distinct scenes in all.
+fine_tune() { # data-seed scenes val-fraction init epochs max-steps lr warmup seed out
+  $BIN synth --scenes "$2" --seed "$1" --width 640 --height 360 --val-fraction "$3" \
+    -o "$WORK/synth-$1"
+  RAYON_NUM_THREADS=1 $BIN train --preset bevheight_synth_tiny --data "$WORK/synth-$1" \
+    --split train --init "$4" --epochs "$5" --max-steps "$6" --batch-size 5 --lr "$7" \
+    --warmup-steps "$8" --seed "$9" --checkpoint-every 1 --out "${10}" --quiet
+}
+fine_tune 2027 600 0.05 "$WORK/bevheight_synth_tiny/checkpoints/epoch-0020/model.bpk" \
+  8 798 1e-3 50 1 "$WORK/stage2"
+fine_tune 2028 3000 0.02 "$WORK/stage2/checkpoints/epoch-0007/model.bpk" \
+  4 2352 1e-3 50 2 "$WORK/stage3"
+fine_tune 2029 2000 0.01 "$WORK/stage3/checkpoints/epoch-0004/model.bpk" \
+  3 1188 4e-4 30 3 "$WORK/stage4"
+$BIN import "$WORK/stage4/checkpoints/epoch-0003" -o "$WORK/bevheight_synth_tiny.bpk"
+echo "packages: $WORK/bevheight_synth_tiny.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"

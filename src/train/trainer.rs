@@ -420,7 +420,15 @@ fn bar(len: u64, visible: bool, template: &str) -> ProgressBar {
     b
 }
 
-fn csv_log(out: Option<&Path>, resumed: bool) -> Result<Option<std::fs::File>, TrainError> {
+const CSV_HEADER: &str = "step,epoch,loss,heatmap,bbox,lr,grad_norm,samples_per_s";
+
+/// Opens `out/loss.csv`: a new log, or — resuming from a checkpoint taken after `steps_done`
+/// steps — the old log cut back to its first `steps_done` steps, so the steps the interrupted
+/// run logged after its last checkpoint (and now trains again) are not listed twice.
+fn csv_log(
+    out: Option<&Path>,
+    steps_done: Option<u64>,
+) -> Result<Option<std::fs::File>, TrainError> {
     let Some(out) = out else { return Ok(None) };
     let p = out.join("loss.csv");
     let io = |e: std::io::Error| TrainError::Checkpoint {
@@ -428,16 +436,25 @@ fn csv_log(out: Option<&Path>, resumed: bool) -> Result<Option<std::fs::File>, T
         message: e.to_string(),
     };
     std::fs::create_dir_all(out).map_err(io)?;
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(resumed)
-        .write(true)
-        .truncate(!resumed)
+    let mut kept = format!("{CSV_HEADER}\n");
+    if let Some(done) = steps_done
+        && let Ok(old) = std::fs::read_to_string(&p)
+    {
+        for line in old.lines().skip(1) {
+            let step = line.split(',').next().and_then(|s| s.parse::<u64>().ok());
+            if step.is_some_and(|s| s < done) {
+                kept.push_str(line);
+                kept.push('\n');
+            }
+        }
+    }
+    let tmp = out.join("loss.csv.tmp");
+    std::fs::write(&tmp, &kept).map_err(io)?;
+    std::fs::rename(&tmp, &p).map_err(io)?;
+    let f = std::fs::OpenOptions::new()
+        .append(true)
         .open(&p)
         .map_err(io)?;
-    if !resumed {
-        writeln!(f, "step,epoch,loss,heatmap,bbox,lr,grad_norm,samples_per_s").map_err(io)?;
-    }
     Ok(Some(f))
 }
 
@@ -505,7 +522,10 @@ pub fn train(
             message: e.to_string(),
         })?;
     }
-    let mut csv = csv_log(opts.out.as_deref(), opts.resume.is_some())?;
+    let mut csv = csv_log(
+        opts.out.as_deref(),
+        opts.resume.as_ref().map(|_| step as u64),
+    )?;
     let ctx = StepContext {
         cfg,
         targets: &tcfg,

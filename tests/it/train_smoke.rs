@@ -78,12 +78,24 @@ fn resumed_run_continues_exactly() {
     for f in ["model.bpk", "optim.bpk", "state.json", "config.yaml"] {
         assert!(ck.join(f).is_file(), "{f} in {}", ck.display());
     }
+    // The interrupted run's log (all three steps) is where the resumed run writes.
+    let out_b = dir.path().join("b");
+    std::fs::create_dir_all(&out_b).unwrap();
+    std::fs::copy(out_a.join("loss.csv"), out_b.join("loss.csv")).unwrap();
     let mut opts_b = options(3, 5);
-    opts_b.out = Some(dir.path().join("b"));
+    opts_b.out = Some(out_b.clone());
     opts_b.resume = Some(ck);
     let resumed = train(&tiny(), &data, &opts_b).expect("resumed run");
     let steps: Vec<usize> = resumed.steps.iter().map(|s| s.step).collect();
     assert_eq!(steps, vec![1, 2]);
+    // Cut back to the checkpoint, then continued: every step logged once, in order.
+    let log = std::fs::read_to_string(out_b.join("loss.csv")).unwrap();
+    let logged: Vec<&str> = log
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(logged, ["0", "1", "2"], "{log}");
     for (a, b) in full.steps[1..].iter().zip(&resumed.steps) {
         let rel = (a.loss - b.loss).abs() / a.loss;
         assert!(rel < 1e-4, "step {}: {} vs {}", a.step, a.loss, b.loss);
