@@ -35,6 +35,7 @@ fine_tune 2027 600 0.05 "$WORK/bevheight_synth_tiny/checkpoints/epoch-0020/model
 fine_tune 2028 3000 0.02 "$WORK/stage2/checkpoints/epoch-0007/model.bpk" \
   4 2352 1e-3 50 2 "$WORK/stage3"
 fine_tune 2029 2000 0.01 "$WORK/stage3/checkpoints/epoch-0004/model.bpk" \
-  3 1188 4e-4 30 3 "$WORK/stage4"
-$BIN import "$WORK/stage4/checkpoints/epoch-0003" -o "$WORK/bevheight_synth_tiny.bpk"
+  3 792 4e-4 30 3 "$WORK/stage4"
+# Shipped: stage 4 epoch 2 (of a 3-epoch schedule), the best Car moderate on stage 3's val split.
+$BIN import "$WORK/stage4/checkpoints/epoch-0002" -o "$WORK/bevheight_synth_tiny.bpk"
 echo "packages: $WORK/bevheight_synth_tiny.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"
