@@ -76,6 +76,11 @@ pub struct ReplayArgs {
     /// --realtime: seconds to wait for the node to subscribe and publish.
     #[arg(long, default_value_t = 15.0, requires = "realtime")]
     pub wait_for_node: f64,
+    /// --realtime: seconds to wait once the node's topics are matched, before the first
+    /// message (like `ros2 bag play --delay`): best-effort subscriptions such as
+    /// `camera_info` drop what arrives before their side of the match is complete.
+    #[arg(long, default_value_t = 1.0, requires = "realtime")]
+    pub delay: f64,
     /// --realtime: after the last message, stop once the first --record topic was quiet this
     /// many seconds.
     #[arg(long, default_value_t = 2.0, requires = "realtime")]
@@ -193,6 +198,7 @@ fn run_realtime(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         clock_hz: args.clock,
         record,
         wait_for_node: seconds("--wait-for-node", args.wait_for_node)?,
+        delay: seconds("--delay", args.delay)?,
         drain: seconds("--drain", args.drain)?,
         limit: args.limit,
         storage: args.storage,

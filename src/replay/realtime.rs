@@ -158,6 +158,10 @@ pub struct RealtimeOptions {
     /// How long to wait for the node (a subscriber on an image topic and a publisher on every
     /// recorded topic) before playing.
     pub wait_for_node: Duration,
+    /// How long to wait after the node's topics are matched before the first message: a
+    /// best-effort subscription (`camera_info`) loses what arrives before the node has
+    /// matched the player's writer, which the player cannot see.
+    pub delay: Duration,
     /// After the last message, stop once the first recorded topic (the primary output) was
     /// quiet this long (at most 30 s more: periodic topics like `/diagnostics` never are).
     pub drain: Duration,
@@ -207,6 +211,9 @@ macro_rules! with_supported_type {
 }
 
 /// Whether the player can publish and record the type `name`.
+/// The longest [`settle`] waits for the rest of the node's topics once its images are matched.
+const SETTLE: Duration = Duration::from_secs(10);
+
 fn supported(name: &str) -> bool {
     with_supported_type!(name, T => T::TYPE.name).is_some()
 }
@@ -328,6 +335,9 @@ struct Arrivals {
     primary_last_ms: AtomicU64,
 }
 
+/// How many writers a recorder's subscription has matched (asked of the player's node).
+type MatchedWriters = Box<dyn Fn(&Node) -> usize + Send + Sync>;
+
 fn spawn_recorder<M>(
     node: &mut Node,
     runtime: &tokio::runtime::Runtime,
@@ -336,7 +346,7 @@ fn spawn_recorder<M>(
     clock: Arc<SimClock>,
     arrivals: Arc<Arrivals>,
     epoch: Instant,
-) -> Result<(), RealtimeError>
+) -> Result<MatchedWriters, RealtimeError>
 where
     M: RosMessage + ros2_client::Message + Send + Sync + 'static,
 {
@@ -345,9 +355,11 @@ where
     let t = node
         .create_topic(&topic_name(name)?, M::TYPE.ros2_client_type(), &q)
         .map_err(dds_err(format!("topic {name}")))?;
-    let sub: Subscription<M> = node
-        .create_subscription(&t, Some(q))
-        .map_err(dds_err(format!("subscription {name}")))?;
+    let sub: Arc<Subscription<M>> = Arc::new(
+        node.create_subscription(&t, Some(q))
+            .map_err(dds_err(format!("subscription {name}")))?,
+    );
+    let asked = Arc::clone(&sub);
     let name = name.to_owned();
     runtime.spawn(async move {
         let stream = sub.async_stream();
@@ -382,7 +394,7 @@ where
             }
         }
     });
-    Ok(())
+    Ok(Box::new(move |node: &Node| asked.get_publisher_count(node)))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -395,7 +407,7 @@ fn recorder(
     clock: Arc<SimClock>,
     arrivals: Arc<Arrivals>,
     epoch: Instant,
-) -> Result<(), RealtimeError> {
+) -> Result<MatchedWriters, RealtimeError> {
     let args = (index, topic.name.as_str());
     with_supported_type!(topic.message_type.name, T => {
         spawn_recorder::<T>(node, runtime, args, tx, clock, arrivals, epoch)
@@ -520,8 +532,9 @@ pub fn play_realtime(
     let arrivals = Arc::new(Arrivals::default());
     let epoch = Instant::now();
     let (tx, rx) = mpsc::channel::<Received>();
+    let mut recorders = Vec::new();
     for (i, t) in options.record.iter().enumerate() {
-        recorder(
+        let matched = recorder(
             &mut node,
             &runtime,
             i,
@@ -531,6 +544,7 @@ pub fn play_realtime(
             Arc::clone(&arrivals),
             epoch,
         )?;
+        recorders.push((t.name.clone(), matched));
     }
     drop(tx);
     let spinner = node
@@ -560,6 +574,7 @@ pub fn play_realtime(
         &reader,
         &node,
         &outlets,
+        &recorders,
         &clock,
         &arrivals,
         epoch,
@@ -592,6 +607,7 @@ fn wait_then_play(
     reader: &BagReader,
     node: &Node,
     outlets: &BTreeMap<String, Box<dyn Outlet>>,
+    recorders: &[(String, MatchedWriters)],
     clock: &Arc<SimClock>,
     arrivals: &Arrivals,
     epoch: Instant,
@@ -629,8 +645,8 @@ fn wait_then_play(
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-    // Matching is seen by discovery a moment before both sides deliver.
-    std::thread::sleep(Duration::from_millis(500));
+    settle(node, outlets, recorders, deadline);
+    std::thread::sleep(options.delay);
 
     let stop_clock = Arc::new(AtomicBool::new(false));
     let t0 = Instant::now();
@@ -673,6 +689,44 @@ fn wait_then_play(
         "realtime replay done"
     );
     result
+}
+
+/// The node's subscriptions are discovered one by one: once its image subscription is matched,
+/// waits (at most [`SETTLE`], and not past `deadline`) until every played topic that something
+/// subscribes to and every recorded topic is matched too, so that the first frame's
+/// `camera_info` and `/tf` are not published into a subscription that is still being matched.
+fn settle(
+    node: &Node,
+    outlets: &BTreeMap<String, Box<dyn Outlet>>,
+    recorders: &[(String, MatchedWriters)],
+    deadline: Instant,
+) {
+    let until = deadline.min(Instant::now() + SETTLE);
+    loop {
+        let mut unmatched: Vec<&str> = outlets
+            .iter()
+            .filter(|(name, o)| node.subscription_count(name) > 0 && o.matched(node) == 0)
+            .map(|(name, _)| name.as_str())
+            .collect();
+        unmatched.extend(
+            recorders
+                .iter()
+                .filter(|(_, matched)| matched(node) == 0)
+                .map(|(name, _)| name.as_str()),
+        );
+        if unmatched.is_empty() {
+            return;
+        }
+        if Instant::now() >= until {
+            warn!(
+                "not matched after {} s, playing anyway: {}",
+                SETTLE.as_secs(),
+                unmatched.join(", ")
+            );
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 fn play(

@@ -190,6 +190,11 @@ fn realtime_replay_records_what_the_running_node_detects() {
             "120",
             "--drain",
             "3",
+            // The node's best-effort `camera_info` subscription drops the first frame's
+            // intrinsics if they come before its side of the match; CI's 2 cores run other
+            // tests beside this one, so give discovery more than the default second.
+            "--delay",
+            "2",
         ])
         .args(["--record", "/camera/detections", "--record", "/diagnostics"])
         .arg("-o")
