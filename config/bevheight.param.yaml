@@ -13,6 +13,7 @@
     score_threshold: 0.3
     diagnostics_period_s: 1.0
     max_frame_age_s: 0.0          # > 0: drop frames older than this when inference is free
+    calibration_sync_timeout_s: 0.2  # a frame waits this long for the camera_info / TF of its stamp
     image_reliability: best_effort  # best_effort matches every publisher; reliable only reliable ones
     calibration:
       file: calib/roadside_example.yaml   # start-up calibration (any calib/ format); "" = none

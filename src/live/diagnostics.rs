@@ -53,6 +53,7 @@ pub struct Diagnostics {
     latencies: VecDeque<i64>,
     drops: BTreeMap<&'static str, u64>,
     malformed: BTreeMap<&'static str, u64>,
+    not_at_stamp: BTreeMap<&'static str, u64>,
     recent_problems: VecDeque<i64>,
     calibration: Option<StoreStatus>,
     qos_mismatch: BTreeMap<String, String>,
@@ -71,6 +72,7 @@ impl Diagnostics {
             latencies: VecDeque::new(),
             drops: BTreeMap::new(),
             malformed: BTreeMap::new(),
+            not_at_stamp: BTreeMap::new(),
             recent_problems: VecDeque::new(),
             calibration: None,
             qos_mismatch: BTreeMap::new(),
@@ -109,6 +111,12 @@ impl Diagnostics {
         *self.malformed.entry(cause).or_default() += 1;
         self.recent_problems.push_back(now_ns);
         self.expire(now_ns);
+    }
+
+    /// A frame ran with the newest calibration instead of its stamp's, because `what` (its
+    /// `camera_info`, TF or geometry rebuild) did not come within the sync timeout.
+    pub fn record_calibration_not_at_stamp(&mut self, what: &'static str) {
+        *self.not_at_stamp.entry(what).or_default() += 1;
     }
 
     /// A frame was processed end to end with this latency (stamp → detections published).
@@ -189,6 +197,9 @@ impl Diagnostics {
         }
         for (cause, n) in &self.malformed {
             put(&format!("malformed.{cause}"), n.to_string());
+        }
+        for (what, n) in &self.not_at_stamp {
+            put(&format!("calibration_not_at_stamp.{what}"), n.to_string());
         }
         let mut build_error = None;
         if let Some(s) = &self.calibration {

@@ -323,6 +323,51 @@ impl TfBuffer {
         source: &str,
         stamp_ns: i64,
     ) -> Result<Isometry3<f64>, TfError> {
+        let Some(path) = self.path(target, source, stamp_ns)? else {
+            return Ok(Isometry3::identity());
+        };
+        let stamp = if stamp_ns == 0 {
+            self.latest_common(&path.edges())
+        } else {
+            stamp_ns
+        };
+        let mut anc_from_source = Isometry3::identity();
+        for frame in path.source_side() {
+            anc_from_source = self.edge(frame, stamp)?.transform * anc_from_source;
+        }
+        let mut anc_from_target = Isometry3::identity();
+        for frame in path.target_side() {
+            anc_from_target = self.edge(frame, stamp)?.transform * anc_from_target;
+        }
+        Ok(anc_from_target.inverse() * anc_from_source)
+    }
+
+    /// The newest stamp the chain `target ← source` has data for near `stamp_ns`: tf2's
+    /// latest common time of its dynamic edges, or `None` when every edge is static (the
+    /// chain holds at any stamp). A frame stamped later than this would be looked up on
+    /// older data, so a node waits for TF to reach the frame's stamp.
+    ///
+    /// # Errors
+    /// As [`Self::lookup`]: unknown frames, no common ancestor, a loop.
+    pub fn latest_time(
+        &self,
+        target: &str,
+        source: &str,
+        stamp_ns: i64,
+    ) -> Result<Option<i64>, TfError> {
+        let Some(path) = self.path(target, source, stamp_ns)? else {
+            return Ok(None);
+        };
+        let edges = path.edges();
+        let dynamic = edges
+            .iter()
+            .any(|f| matches!(self.frames.get(*f), Some(Entry::Dynamic(_))));
+        Ok(dynamic.then(|| self.latest_common(&edges)))
+    }
+
+    /// The frames from `source` and from `target` up to (not including) their common
+    /// ancestor near `stamp_ns`; `None` when `target == source`.
+    fn path(&self, target: &str, source: &str, stamp_ns: i64) -> Result<Option<Path>, TfError> {
         let (target, source) = (strip(target), strip(source));
         for frame in [target, source] {
             if !self.has_frame(frame) {
@@ -332,7 +377,7 @@ impl TfBuffer {
             }
         }
         if target == source {
-            return Ok(Isometry3::identity());
+            return Ok(None);
         }
         let up_source = self.ancestors(source, stamp_ns)?;
         let up_target = self.ancestors(target, stamp_ns)?;
@@ -347,25 +392,12 @@ impl TfBuffer {
                 source_frame: source.to_owned(),
             });
         };
-        let edges: Vec<&str> = up_source[..si]
-            .iter()
-            .chain(&up_target[..ti])
-            .map(String::as_str)
-            .collect();
-        let stamp = if stamp_ns == 0 {
-            self.latest_common(&edges)
-        } else {
-            stamp_ns
-        };
-        let mut anc_from_source = Isometry3::identity();
-        for frame in &up_source[..si] {
-            anc_from_source = self.edge(frame, stamp)?.transform * anc_from_source;
-        }
-        let mut anc_from_target = Isometry3::identity();
-        for frame in &up_target[..ti] {
-            anc_from_target = self.edge(frame, stamp)?.transform * anc_from_target;
-        }
-        Ok(anc_from_target.inverse() * anc_from_source)
+        Ok(Some(Path {
+            up_source,
+            si,
+            up_target,
+            ti,
+        }))
     }
 
     /// The chain of frames from `frame` up to its root, `frame` first.
@@ -452,6 +484,32 @@ impl TfBuffer {
     }
 }
 
+/// Two chains up to their common ancestor (at `si` on the source's, `ti` on the target's).
+struct Path {
+    up_source: Vec<String>,
+    si: usize,
+    up_target: Vec<String>,
+    ti: usize,
+}
+
+impl Path {
+    fn source_side(&self) -> &[String] {
+        &self.up_source[..self.si]
+    }
+
+    fn target_side(&self) -> &[String] {
+        &self.up_target[..self.ti]
+    }
+
+    fn edges(&self) -> Vec<&str> {
+        self.source_side()
+            .iter()
+            .chain(self.target_side())
+            .map(String::as_str)
+            .collect()
+    }
+}
+
 /// Linear translation and slerp rotation between two transforms, `r ∈ [0, 1]`.
 pub fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, r: f64) -> Isometry3<f64> {
     let t = a.translation.vector.lerp(&b.translation.vector, r);
@@ -474,6 +532,34 @@ mod tests {
             translation: t,
             rotation: q,
         }
+    }
+
+    #[test]
+    fn latest_time_is_the_dynamic_edges_newest_common_stamp() {
+        let id = [0.0, 0.0, 0.0, 1.0];
+        let mut buf = TfBuffer::default();
+        buf.set_transform(&tf("road", "pole", 0, [0.0, 0.0, 6.0], id), true)
+            .unwrap();
+        buf.set_transform(&tf("pole", "cam", 0, [0.1, 0.0, 0.0], id), true)
+            .unwrap();
+        assert_eq!(
+            buf.latest_time("road", "cam", 0).unwrap(),
+            None,
+            "static only"
+        );
+        assert_eq!(buf.latest_time("cam", "cam", 0).unwrap(), None);
+        buf.set_transform(&tf("cam", "optical", 100, [0.0; 3], id), false)
+            .unwrap();
+        buf.set_transform(&tf("cam", "optical", 200, [0.0; 3], id), false)
+            .unwrap();
+        buf.set_transform(&tf("road", "map", 150, [0.0; 3], id), false)
+            .unwrap();
+        assert_eq!(buf.latest_time("road", "optical", 0).unwrap(), Some(200));
+        assert_eq!(buf.latest_time("map", "optical", 180).unwrap(), Some(150));
+        assert!(matches!(
+            buf.latest_time("road", "nowhere", 0),
+            Err(TfError::UnknownFrame { .. })
+        ));
     }
 
     #[test]

@@ -11,7 +11,9 @@ use tracing::{debug, info};
 
 use super::config::CameraConfig;
 use super::convert;
+use super::info_history::InfoHistory;
 use crate::frame::{Frame, stamp_ns};
+use crate::geometry::Geometry;
 use crate::live::{
     CalibrationStore, DiagnosticReport, Diagnostics, LatestSlot, Rejection, TfBuffer, Update,
 };
@@ -92,7 +94,34 @@ pub struct Camera {
     pub camera_frame: Mutex<Option<String>>,
     /// Recent ingest latencies (header stamp → message in the node), nanoseconds.
     ingest: Mutex<VecDeque<i64>>,
+    /// Recent `camera_info` by stamp, for pairing frames with their intrinsics.
+    infos: Mutex<InfoHistory>,
     wake: Arc<Wake>,
+}
+
+/// What a frame still waits for before it can run with the calibration of its stamp.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Missing {
+    /// The `camera_info` of its stamp (the camera's intrinsics follow its images).
+    CameraInfo,
+    /// TF up to its stamp on the `road_frame ← camera` chain.
+    Tf,
+    /// A complete calibration at all.
+    Calibration,
+    /// The store's geometry rebuild for the frame's calibration.
+    Rebuild,
+}
+
+impl Missing {
+    /// The diagnostics key.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::CameraInfo => "camera_info",
+            Self::Tf => "tf",
+            Self::Calibration => "calibration",
+            Self::Rebuild => "rebuild",
+        }
+    }
 }
 
 impl Camera {
@@ -113,6 +142,7 @@ impl Camera {
             recent: Mutex::new(VecDeque::new()),
             camera_frame,
             ingest: Mutex::new(VecDeque::new()),
+            infos: Mutex::new(InfoHistory::default()),
             wake,
         }
     }
@@ -141,8 +171,20 @@ impl Camera {
         );
     }
 
-    /// `camera_info` callback: intrinsics into the store (unchanged ones cost nothing).
+    /// `camera_info` callback: kept by stamp; into the store now unless its stamps follow the
+    /// images' (then [`Self::calibration_for`] applies the one of each frame's stamp).
     pub fn on_camera_info(&self, msg: &CameraInfo) {
+        let follows = match stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec) {
+            Some(stamp) => lock(&self.infos).on_info(stamp, msg.clone()),
+            None => false,
+        };
+        if !follows {
+            self.apply_camera_info(msg);
+        }
+        self.wake.notify();
+    }
+
+    fn apply_camera_info(&self, msg: &CameraInfo) {
         match self
             .store
             .set_camera_info(&convert::camera_info_fields(msg))
@@ -155,6 +197,55 @@ impl Camera {
             }
             Ok(_) => {}
             Err(r) => self.refuse(&r),
+        }
+    }
+
+    /// Puts the calibration of a frame of stamp `stamp_ns` into the store (the `camera_info`
+    /// of its stamp when they follow the images, TF at its stamp) and returns the geometry, or
+    /// what has not arrived yet. The TF lock is held throughout, so a TF message cannot move
+    /// the store to another stamp between the update and the snapshot.
+    ///
+    /// # Errors
+    /// [`Missing`]: the caller waits a little, then runs with the store as it is.
+    pub fn calibration_for(
+        &self,
+        stamp_ns: i64,
+        tf: &Mutex<TfBuffer>,
+        road_frame: &str,
+    ) -> Result<Arc<Geometry>, Missing> {
+        let tf = lock(tf);
+        let (info, info_reached) = {
+            let infos = lock(&self.infos);
+            (infos.for_frame(stamp_ns).cloned(), infos.reaches(stamp_ns))
+        };
+        if let Some(info) = &info {
+            self.apply_camera_info(info);
+        }
+        let camera = lock(&self.camera_frame).clone();
+        let tf_reached = camera.is_none_or(|camera| {
+            match tf.latest_time(road_frame, &camera, stamp_ns) {
+                Ok(Some(latest)) => latest >= stamp_ns,
+                Ok(None) => true,
+                // Not in TF (yet): extrinsics may come from parameters or a file.
+                Err(_) => true,
+            }
+        });
+        self.update_from_tf(&tf, road_frame, stamp_ns);
+        let wanted = self.store.calibration();
+        drop(tf);
+        if !info_reached {
+            return Err(Missing::CameraInfo);
+        }
+        if !tf_reached {
+            return Err(Missing::Tf);
+        }
+        let Some((wanted, _, _)) = wanted else {
+            return Err(Missing::Calibration);
+        };
+        // The store rebuilds off this thread: wait for the snapshot of this calibration.
+        match self.store.current() {
+            Some(geometry) if geometry.calibration == wanted => Ok(geometry),
+            _ => Err(Missing::Rebuild),
         }
     }
 
@@ -213,6 +304,7 @@ impl Camera {
             }
         }
         self.update_from_tf(&lock(tf), road_frame, stamp);
+        lock(&self.infos).on_image(stamp);
         {
             let mut ingest = lock(&self.ingest);
             ingest.push_back(now - stamp);

@@ -10,6 +10,7 @@
 //! | `score_threshold` | `0.3` | boxes below are not published |
 //! | `diagnostics_period_s` | `1.0` | `/diagnostics` period |
 //! | `max_frame_age_s` | `0.0` | frames older than this when inference is free are dropped (`stale`); 0 = never |
+//! | `calibration_sync_timeout_s` | `0.2` | how long a frame waits for the `camera_info` and TF of its stamp; then it runs with the newest calibration and is counted; 0 = never wait |
 //! | `image_reliability` | `best_effort` | the image readers' reliability; a best-effort reader matches every publisher |
 //! | `cameras` | `[]` | names of several cameras; empty = one camera, unprefixed |
 //! | `[<cam>.]camera_frame` | `""` | camera optical frame for TF; empty = the image's `frame_id` |
@@ -95,6 +96,8 @@ pub struct NodeConfig {
     pub diagnostics_period_s: f64,
     /// Frames older than this (seconds) are dropped when inference is free; `None` = never.
     pub max_frame_age_s: Option<f64>,
+    /// How long a frame waits for the `camera_info` and TF of its stamp, seconds.
+    pub calibration_sync_timeout_s: f64,
     /// True for a reliable image reader (matches only reliable publishers).
     pub image_reliable: bool,
     /// The cameras.
@@ -190,6 +193,13 @@ impl NodeConfig {
         if !(age.is_finite() && age >= 0.0) {
             return Err(bad("max_frame_age_s", format!("{age} must be ≥ 0")));
         }
+        let sync = p.f64_or("calibration_sync_timeout_s", 0.2)?;
+        if !(sync.is_finite() && (0.0..=10.0).contains(&sync)) {
+            return Err(bad(
+                "calibration_sync_timeout_s",
+                format!("{sync} must be in [0, 10] seconds"),
+            ));
+        }
         Ok(Self {
             preset: PathBuf::from(p.str_or("model.preset", DEFAULT_PRESET)?),
             weights: opt_path(p.str_or("model.weights", "")?),
@@ -201,6 +211,7 @@ impl NodeConfig {
             score_threshold: score as f32,
             diagnostics_period_s: period,
             max_frame_age_s: (age > 0.0).then_some(age),
+            calibration_sync_timeout_s: sync,
             image_reliable,
             cameras,
         })

@@ -24,6 +24,7 @@ pub mod camera;
 pub mod config;
 pub mod convert;
 pub mod detector_step;
+pub mod info_history;
 pub mod node;
 pub mod params;
 pub mod step;

@@ -23,7 +23,7 @@ use ros2_client::{
 use tracing::{error, info, warn};
 
 use super::args::remap;
-use super::camera::{Camera, Wake, lock, now_ns};
+use super::camera::{Camera, Pending, Wake, lock, now_ns};
 use super::config::{CameraConfig, NodeConfig};
 use super::convert;
 use super::params::ParamMap;
@@ -372,6 +372,10 @@ pub fn run(
             ParamValue::Double(config.max_frame_age_s.unwrap_or(0.0)),
         ),
         (
+            "calibration_sync_timeout_s",
+            ParamValue::Double(config.calibration_sync_timeout_s),
+        ),
+        (
             "image_reliability",
             ParamValue::String(
                 if config.image_reliable {
@@ -561,11 +565,15 @@ pub fn run(
             Arc::clone(&wake),
         );
         let (road, threshold) = (config.road_frame.clone(), config.score_threshold);
+        let sync = SyncInputs {
+            tf: Arc::clone(&tf),
+            timeout: Duration::from_secs_f64(config.calibration_sync_timeout_s),
+        };
         std::thread::Builder::new()
             .name("bevheight-inference".into())
             .spawn(move || {
                 inference_loop(
-                    &cams, &pubs, &node, step, &road, threshold, &shutdown, &wake,
+                    &cams, &pubs, &node, step, &road, threshold, &sync, &shutdown, &wake,
                 );
             })
             .context("start the inference thread")?
@@ -642,6 +650,20 @@ fn check_qos(node: &Node, cam: &Camera, (raw, compressed): &(String, String)) {
     }
 }
 
+/// What the inference loop needs to pair frames with their calibration.
+struct SyncInputs {
+    tf: Arc<Mutex<TfBuffer>>,
+    /// How long a frame waits for the `camera_info` and TF of its stamp.
+    timeout: Duration,
+}
+
+/// A frame taken from its slot, waiting for the calibration of its stamp.
+struct Held {
+    stamp: i64,
+    pending: Pending,
+    since: Instant,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn inference_loop(
     cams: &[Arc<Camera>],
@@ -650,19 +672,52 @@ fn inference_loop(
     mut step: Box<dyn DetectStep>,
     road_frame: &str,
     threshold: f32,
+    sync: &SyncInputs,
     shutdown: &AtomicBool,
     wake: &Wake,
 ) {
     let mut seen = 0;
     let mut next = 0;
+    let mut held: Vec<Option<Held>> = cams.iter().map(|_| None).collect();
     while !shutdown.load(Ordering::SeqCst) {
         let mut worked = false;
+        let mut waiting = false;
         for k in 0..cams.len() {
             let i = (next + k) % cams.len();
             let (cam, pubs) = (&cams[i], &pubs[i]);
-            let Some((stamp, pending)) = cam.slot.try_take(now_ns()) else {
-                continue;
+            let frame_in = match (cam.slot.try_take(now_ns()), held[i].take()) {
+                (Some((stamp, pending)), older) => {
+                    if older.is_some() {
+                        lock(&cam.diagnostics).record_drop("superseded_waiting_for_calibration");
+                    }
+                    Held {
+                        stamp,
+                        pending,
+                        since: Instant::now(),
+                    }
+                }
+                (None, Some(h)) => h,
+                (None, None) => continue,
             };
+            let geometry = match cam.calibration_for(frame_in.stamp, &sync.tf, road_frame) {
+                Ok(geometry) => geometry,
+                Err(_) if frame_in.since.elapsed() < sync.timeout => {
+                    held[i] = Some(frame_in);
+                    waiting = true;
+                    continue;
+                }
+                Err(missing) => match cam.store.current() {
+                    Some(geometry) => {
+                        lock(&cam.diagnostics).record_calibration_not_at_stamp(missing.name());
+                        geometry
+                    }
+                    None => {
+                        lock(&cam.diagnostics).record_drop("waiting_for_calibration");
+                        continue;
+                    }
+                },
+            };
+            let Held { stamp, pending, .. } = frame_in;
             worked = true;
             next = i + 1;
             let frame = match pending.decode() {
@@ -671,10 +726,6 @@ fn inference_loop(
                     cam.refuse(&r);
                     continue;
                 }
-            };
-            let Some(geometry) = cam.store.current() else {
-                lock(&cam.diagnostics).record_drop("waiting_for_calibration");
-                continue;
             };
             let intr = &geometry.calibration.intrinsics;
             if let Err(e) = frame.check_size(intr.width, intr.height) {
@@ -728,7 +779,8 @@ fn inference_loop(
             cam.record_output(stamp, geometry.generation, latency);
         }
         if !worked {
-            seen = wake.wait(seen, Duration::from_millis(100));
+            let poll = if waiting { 2 } else { 100 };
+            seen = wake.wait(seen, Duration::from_millis(poll));
         }
     }
 }

@@ -14,6 +14,7 @@ mod eval_dair;
 mod eval_golden;
 mod eval_rope3d;
 mod frame_decode;
+mod frame_sync;
 mod geometry_golden;
 mod geometry_random;
 mod live_calibration;
