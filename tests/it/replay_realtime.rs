@@ -243,6 +243,33 @@ fn realtime_replay_records_what_the_running_node_detects() {
     }
     let diagnostics: Vec<(u64, DiagnosticArray)> = read(&out, "/diagnostics");
     assert!(!diagnostics.is_empty(), "no /diagnostics recorded");
+    // Every frame ran with the camera_info and TF of its own stamp (the fixture's camera
+    // changes every frame), none after giving up waiting and none dropped for want of them.
+    let (_, last) = diagnostics.last().unwrap();
+    let camera = last
+        .status
+        .iter()
+        .find(|s| s.values.iter().any(|kv| kv.key == "frames_processed"))
+        .expect("a camera status in /diagnostics");
+    let value = |key: &str| {
+        camera
+            .values
+            .iter()
+            .find(|kv| kv.key == key)
+            .map(|kv| kv.value.as_str())
+    };
+    let processed = FRAMES.to_string();
+    assert_eq!(
+        value("frames_processed"),
+        Some(processed.as_str()),
+        "{camera:?}"
+    );
+    assert!(
+        camera.values.iter().all(|kv| {
+            !kv.key.starts_with("calibration_not_at_stamp") && !kv.key.starts_with("dropped.")
+        }),
+        "{camera:?}"
+    );
     let metadata = std::fs::read_to_string(out.join("metadata.yaml")).unwrap();
     assert!(metadata.contains("/camera/detections"));
 
