@@ -371,4 +371,19 @@ fn realtime_replay_without_a_node_names_what_it_waited_for() {
         "{}",
         String::from_utf8_lossy(&refused.stderr)
     );
+
+    let negative = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .arg("replay")
+        .arg(&input)
+        .args(["--realtime", "--delay=-1"])
+        .arg("-o")
+        .arg(dir.path().join("y"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&negative.stderr);
+    assert!(!negative.status.success());
+    assert!(
+        stderr.contains("--delay -1: must be a non-negative"),
+        "{stderr}"
+    );
 }
