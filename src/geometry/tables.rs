@@ -53,22 +53,16 @@ pub fn frustum_cells(
         return cells;
     }
     let bounds = CellBounds::new(grid);
-    let all_rows: Vec<u32> = (0..shape.rows as u32).collect();
     for (b, &bin) in frustum.bins.iter().enumerate() {
-        let in_front = bin.partial_cmp(&0.0) == Some(std::cmp::Ordering::Greater);
-        if kind == LiftKind::Depth && !in_front {
-            continue; // no point at or behind the camera (or a NaN depth)
-        }
         let out = &mut cells[b * pixels..(b + 1) * pixels];
-        rows_cells(
-            &rays,
-            centre,
-            bin,
-            kind,
-            &bounds,
-            (&all_rows, shape.cols),
-            out,
-        );
+        match kind {
+            LiftKind::Height => height_bin_cells(rays.view(0..pixels), centre, bin, &bounds, out),
+            LiftKind::Depth => {
+                if bin > 0.0 {
+                    depth_bin_cells(rays.view(0..pixels), centre, bin, &bounds, out);
+                }
+            }
+        }
     }
     cells
 }
@@ -287,6 +281,70 @@ macro_rules! dispatch {
         }
         $generic($($arg),*)
     }};
+}
+
+/// One height bin over every pixel (see [`height_bin_cells_generic`]).
+fn height_bin_cells(
+    rays: RaysView<'_>,
+    centre: nalgebra::Vector3<f64>,
+    bin: f64,
+    bounds: &CellBounds,
+    out: &mut [u32],
+) {
+    dispatch!(
+        height_bin_cells_generic,
+        height_bin_cells_avx2,
+        rays,
+        centre,
+        bin,
+        bounds,
+        out
+    )
+}
+
+/// [`height_bin_cells_generic`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn height_bin_cells_avx2(
+    rays: RaysView<'_>,
+    centre: nalgebra::Vector3<f64>,
+    bin: f64,
+    bounds: &CellBounds,
+    out: &mut [u32],
+) {
+    height_bin_cells_generic(rays, centre, bin, bounds, out);
+}
+
+/// One depth bin over every pixel (see [`depth_bin_cells_generic`]).
+fn depth_bin_cells(
+    rays: RaysView<'_>,
+    centre: nalgebra::Vector3<f64>,
+    d: f64,
+    bounds: &CellBounds,
+    out: &mut [u32],
+) {
+    dispatch!(
+        depth_bin_cells_generic,
+        depth_bin_cells_avx2,
+        rays,
+        centre,
+        d,
+        bounds,
+        out
+    )
+}
+
+/// [`depth_bin_cells_generic`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn depth_bin_cells_avx2(
+    rays: RaysView<'_>,
+    centre: nalgebra::Vector3<f64>,
+    d: f64,
+    bounds: &CellBounds,
+    out: &mut [u32],
+) {
+    depth_bin_cells_generic(rays, centre, d, bounds, out);
 }
 
 /// One height bin over every pixel: the ray meets the plane `z = bin` at
