@@ -3,7 +3,7 @@
 # (same size, same command, seed and budget for stage 1) for the robustness table. Stage 1
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
-# side by side); stages 2-4 fine-tune the height model on fresh scenes (about 2.5 h of one
+# side by side); stages 2-6 fine-tune the height model on fresh scenes (about 4 h of one
 # core), see models/README.md.
 #
 #   scripts/train_embedded.sh [WORK_DIR]
@@ -21,8 +21,8 @@ wait
 for preset in bevheight_synth_tiny bevdepth_synth_tiny; do
   $BIN import "$WORK/$preset/checkpoints/epoch-0020" -o "$WORK/$preset-stage1.bpk"
 done
-# Stages 2-4: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
-# 5 870 distinct scenes in all.
+# Stages 2-6: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
+# 10 190 distinct training scenes in all.
 fine_tune() { # data-seed scenes val-fraction init epochs max-steps lr warmup seed out
   $BIN synth --scenes "$2" --seed "$1" --width 640 --height 360 --val-fraction "$3" \
     -o "$WORK/synth-$1"
@@ -36,6 +36,11 @@ fine_tune 2028 3000 0.02 "$WORK/stage2/checkpoints/epoch-0007/model.bpk" \
   4 2352 1e-3 50 2 "$WORK/stage3"
 fine_tune 2029 2000 0.01 "$WORK/stage3/checkpoints/epoch-0004/model.bpk" \
   3 792 4e-4 30 3 "$WORK/stage4"
-# Shipped: stage 4 epoch 2 (of a 3-epoch schedule), the best Car moderate on stage 3's val split.
-$BIN import "$WORK/stage4/checkpoints/epoch-0002" -o "$WORK/bevheight_synth_tiny.bpk"
+fine_tune 2030 2500 0.02 "$WORK/stage4/checkpoints/epoch-0002/model.bpk" \
+  3 1470 3e-4 30 4 "$WORK/stage5"
+fine_tune 2031 2000 0.01 "$WORK/stage5/checkpoints/epoch-0003/model.bpk" \
+  2 396 2e-4 20 5 "$WORK/stage6"
+# Shipped: stage 6 epoch 1 (of a 2-epoch schedule), the best Car moderate on 300 selection
+# scenes (seed 11) among stage 5-6 epochs, see models/README.md.
+$BIN import "$WORK/stage6/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny.bpk"
 echo "packages: $WORK/bevheight_synth_tiny.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"
