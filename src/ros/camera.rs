@@ -202,8 +202,9 @@ impl Camera {
 
     /// Puts the calibration of a frame of stamp `stamp_ns` into the store (the `camera_info`
     /// of its stamp when they follow the images, TF at its stamp) and returns the geometry, or
-    /// what has not arrived yet. The TF lock is held throughout, so a TF message cannot move
-    /// the store to another stamp between the update and the snapshot.
+    /// what has not arrived yet. The TF lock is held while the store is updated and its
+    /// effective calibration read; a TF message that moves the store afterwards is caught by
+    /// comparing the snapshot's calibration with the one read.
     ///
     /// # Errors
     /// [`Missing`]: the caller waits a little, then runs with the store as it is.
