@@ -24,6 +24,7 @@ use burn::tensor::ops::DeformConvOptions;
 use burn::tensor::{Device, Tensor};
 
 use super::config::{BlockKind, HeightNetConfig};
+use super::deform_conv::deform_conv2d_sampled;
 use super::layers::{BN_EPS, ConvBn, ConvSpec, batch_norm};
 use super::resnet::ResBlock;
 
@@ -196,12 +197,20 @@ impl Dcn {
 
     /// Deformable conv with given offsets (torchvision / mmcv layout, (dy, dx) pairs).
     ///
+    /// On an autodiff device this is [`deform_conv2d_sampled`], whose backward is much
+    /// cheaper than burn-flex's; otherwise burn's `deform_conv2d`. Both compute the same
+    /// forward (`model::deform_conv` tests).
+    ///
     /// # Shapes
     /// - `x`: `[batch, c, h, w]`, `offset`: `[batch, 18·offset_groups, h, w]` → `[batch, c, h, w]`
     pub fn forward_with_offset(&self, x: Tensor<4>, offset: Tensor<4>) -> Tensor<4> {
         let options =
             DeformConvOptions::new([1, 1], [1, 1], [1, 1], self.groups, self.offset_groups);
-        deform_conv2d(x, offset, self.weight.val(), None, None, options)
+        if x.device().is_autodiff() {
+            deform_conv2d_sampled(x, offset, self.weight.val(), &options)
+        } else {
+            deform_conv2d(x, offset, self.weight.val(), None, None, options)
+        }
     }
 }
 

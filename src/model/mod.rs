@@ -27,6 +27,7 @@
 pub mod bev_head;
 pub mod config;
 pub mod decode;
+pub mod deform_conv;
 pub mod dh_fusion;
 pub mod height_net;
 pub mod layers;
