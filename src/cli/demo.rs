@@ -1,6 +1,6 @@
 //! `bevheight demo`: the README's main job, with nothing to download. It generates a held-out
 //! synthetic roadside set (its seed differs from the training set's), runs the embedded model
-//! (`models/bevheight_synth_tiny.bpk`, trained by `bevheight train` on `bevheight synth`
+//! (`models/bevheight_synth_tiny_640.bpk`, trained by `bevheight train` on `bevheight synth`
 //! scenes; see `models/README.md`), writes the first scene's image with the 3D boxes drawn, a
 //! BEV plot and the detections JSON, and prints the model's AP on the whole set.
 
@@ -22,7 +22,7 @@ use crate::replay::PerturbSpec;
 use crate::train::dataset::{Split, list_ids};
 
 /// The preset of the embedded model.
-pub const EMBEDDED_PRESET: &str = "bevheight_synth_tiny";
+pub const EMBEDDED_PRESET: &str = "bevheight_synth_tiny_640";
 
 /// Bytes with the alignment burn's zero-copy loading needs: `include_bytes!` alone gives
 /// alignment 1, and `BurnpackStore::from_static` views tensors in place (a misaligned `f32`
@@ -30,10 +30,10 @@ pub const EMBEDDED_PRESET: &str = "bevheight_synth_tiny";
 #[repr(C, align(256))]
 struct Aligned<const N: usize>([u8; N]);
 
-const EMBEDDED_LEN: usize = include_bytes!("../../models/bevheight_synth_tiny.bpk").len();
+const EMBEDDED_LEN: usize = include_bytes!("../../models/bevheight_synth_tiny_640.bpk").len();
 
 static EMBEDDED_ALIGNED: Aligned<EMBEDDED_LEN> =
-    Aligned(*include_bytes!("../../models/bevheight_synth_tiny.bpk"));
+    Aligned(*include_bytes!("../../models/bevheight_synth_tiny_640.bpk"));
 
 /// The embedded model's weights: a `.bpk` package of [`EMBEDDED_PRESET`], 256-byte aligned.
 pub static EMBEDDED_WEIGHTS: &[u8] = &EMBEDDED_ALIGNED.0;
@@ -48,7 +48,8 @@ pub struct DemoArgs {
     /// Held-out scenes to generate and score.
     #[arg(long, default_value_t = 30)]
     pub scenes: usize,
-    /// Seed of the held-out scenes (the embedded model was trained on seed 2026).
+    /// Seed of the held-out scenes (the embedded model was trained on seeds 2026 and up, see
+    /// models/README.md).
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
     /// Use this `.bpk` package instead of the embedded model.

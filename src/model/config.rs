@@ -441,7 +441,7 @@ pub struct DecodeConfig {
 }
 
 /// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
-pub const PRESETS: [(&str, &str); 15] = [
+pub const PRESETS: [(&str, &str); 16] = [
     (
         "bevheight_golden_small",
         include_str!("../../config/models/bevheight_golden_small.yaml"),
@@ -485,6 +485,10 @@ pub const PRESETS: [(&str, &str); 15] = [
     (
         "bevheight_synth_tiny",
         include_str!("../../config/models/bevheight_synth_tiny.yaml"),
+    ),
+    (
+        "bevheight_synth_tiny_640",
+        include_str!("../../config/models/bevheight_synth_tiny_640.yaml"),
     ),
     (
         "bevdepth_synth_tiny",

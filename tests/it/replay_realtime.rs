@@ -20,9 +20,9 @@ use crate::convert_bag::{convert_fixture, synth_fixture};
 
 const WEIGHTS: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/models/bevheight_synth_tiny.bpk"
+    "/models/bevheight_synth_tiny_640.bpk"
 );
-const PRESET: &str = "bevheight_synth_tiny";
+const PRESET: &str = "bevheight_synth_tiny_640";
 const FRAMES: usize = 4;
 
 /// Subscribes `/clock` (best effort, like rclpy's TimeSource) until its stdin closes (or
