@@ -1,10 +1,11 @@
 #!/bin/sh
-# Reproduces the embedded model (models/bevheight_synth_tiny.bpk) and its depth-based twin
+# Reproduces the embedded model (models/bevheight_synth_tiny_640.bpk) and its depth-based twin
 # (same size, same command, seed and budget for stage 1) for the robustness table. Stage 1
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
-# side by side); stages 2-6 fine-tune the height model on fresh scenes (about 4 h of one
-# core), see models/README.md.
+# side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
+# (about 4.5 h of one core), stages 8-9 at 352x640 (`bevheight_synth_tiny_640`, the same
+# weights at twice the resolution, about 1.5 h), see models/README.md.
 #
 #   scripts/train_embedded.sh [WORK_DIR]
 set -eu
@@ -21,12 +22,13 @@ wait
 for preset in bevheight_synth_tiny bevdepth_synth_tiny; do
   $BIN import "$WORK/$preset/checkpoints/epoch-0020" -o "$WORK/$preset-stage1.bpk"
 done
-# Stages 2-6: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
-# 10 190 distinct training scenes in all.
+# Stages 2-9: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
+# 17 318 distinct training scenes in all.
+PRESET=bevheight_synth_tiny
 fine_tune() { # data-seed scenes val-fraction init epochs max-steps lr warmup seed out
   $BIN synth --scenes "$2" --seed "$1" --width 640 --height 360 --val-fraction "$3" \
     -o "$WORK/synth-$1"
-  RAYON_NUM_THREADS=1 $BIN train --preset bevheight_synth_tiny --data "$WORK/synth-$1" \
+  RAYON_NUM_THREADS=1 $BIN train --preset $PRESET --data "$WORK/synth-$1" \
     --split train --init "$4" --epochs "$5" --max-steps "$6" --batch-size 5 --lr "$7" \
     --warmup-steps "$8" --seed "$9" --checkpoint-every 1 --out "${10}" --quiet
 }
@@ -40,7 +42,14 @@ fine_tune 2030 2500 0.02 "$WORK/stage4/checkpoints/epoch-0002/model.bpk" \
   3 1470 3e-4 30 4 "$WORK/stage5"
 fine_tune 2031 2000 0.01 "$WORK/stage5/checkpoints/epoch-0003/model.bpk" \
   2 396 2e-4 20 5 "$WORK/stage6"
-# Shipped: stage 6 epoch 1 (of a 2-epoch schedule), the best Car moderate on 300 selection
-# scenes (seed 11) among stage 5-6 epochs, see models/README.md.
-$BIN import "$WORK/stage6/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny.bpk"
-echo "packages: $WORK/bevheight_synth_tiny.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"
+fine_tune 2032 2400 0.01 "$WORK/stage6/checkpoints/epoch-0001/model.bpk" \
+  2 476 2e-4 20 6 "$WORK/stage7"
+PRESET=bevheight_synth_tiny_640
+fine_tune 2033 2400 0.01 "$WORK/stage7/checkpoints/epoch-0001/model.bpk" \
+  2 952 3e-4 30 7 "$WORK/stage8"
+fine_tune 2034 2400 0.01 "$WORK/stage8/checkpoints/epoch-0002/model.bpk" \
+  1 476 2e-4 20 8 "$WORK/stage9"
+# Shipped: stage 9 epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-9 epochs, see models/README.md.
+$BIN import "$WORK/stage9/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
+echo "packages: $WORK/bevheight_synth_tiny_640.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"
