@@ -61,28 +61,22 @@ pub fn deform_conv2d_sampled(
     let lx = w.clone() - x0.clone();
     let hy = ly.clone().neg().add_scalar(1.0);
     let hx = lx.clone().neg().add_scalar(1.0);
-    let inside = |v: Tensor<4>, limit: usize| {
-        v.clone().greater_elem(-1.0).float() * v.lower_elem(limit as f32).float()
-    };
     let tap_inside = inside(h.detach(), in_h) * inside(w.detach(), in_w);
 
+    let n = batch * pixels * taps * og;
     // Row index of (b, y, x, g) in the channels-last input [b·h·w·og, c / og].
     let batch_index = Tensor::<1, Int>::arange(0..batch as i64, &device)
         .reshape([batch, 1, 1, 1])
         .mul_scalar((in_h * in_w * og) as i64);
     let group_index = Tensor::<1, Int>::arange(0..og as i64, &device).reshape([1, 1, 1, og]);
     let corner = |y: Tensor<4>, x: Tensor<4>, weight: Tensor<4>| {
-        let valid =
-            inside_cell(y.clone(), in_h) * inside_cell(x.clone(), in_w) * tap_inside.clone();
+        let valid = inside(y.clone(), in_h) * inside(x.clone(), in_w) * tap_inside.clone();
         let yi = y.int().clamp(0, in_h as i64 - 1);
         let xi = x.int().clamp(0, in_w as i64 - 1);
         let row = (yi.mul_scalar(in_w as i64) + xi).mul_scalar(og as i64)
             + batch_index.clone()
             + group_index.clone();
-        (
-            row.reshape([batch * pixels * taps * og]),
-            (weight * valid).reshape([batch * pixels * taps * og, 1]),
-        )
+        (row.reshape([n]), (weight * valid).reshape([n, 1]))
     };
     let y1 = y0.clone().add_scalar(1.0);
     let x1 = x0.clone().add_scalar(1.0);
@@ -100,7 +94,6 @@ pub fn deform_conv2d_sampled(
         .reshape([batch, og, c_per_og, in_h, in_w])
         .permute([0, 3, 4, 1, 2])
         .reshape([batch * in_h * in_w * og, c_per_og]);
-    let n = batch * pixels * taps * og;
     let columns = (table.select(0, rows) * weights)
         .reshape([4, n, c_per_og])
         .sum_dim(0)
@@ -121,9 +114,10 @@ pub fn deform_conv2d_sampled(
         .reshape([batch, c_out, out_h, out_w])
 }
 
-/// 1 where the integer-valued `v` indexes a row or column of an image `limit` long, else 0.
-fn inside_cell(v: Tensor<4>, limit: usize) -> Tensor<4> {
-    v.clone().greater_equal_elem(0.0).float() * v.lower_elem(limit as f32).float()
+/// 1 where `−1 < v < limit`, else 0: a tap inside the sampled band of an image `limit` long,
+/// and, for the integer-valued corners of its cell, a row or column of the image.
+fn inside(v: Tensor<4>, limit: usize) -> Tensor<4> {
+    v.clone().greater_elem(-1.0).float() * v.lower_elem(limit as f32).float()
 }
 
 /// The undeformed sample position of every (output pixel, tap), `[pixel · taps]` row-major,
