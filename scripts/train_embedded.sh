@@ -4,8 +4,8 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-10 at 352x640 (`bevheight_synth_tiny_640`, the same
-# weights at twice the resolution, about 2 h), see models/README.md.
+# (about 4.5 h of one core), stages 8-12 at 352x640 (`bevheight_synth_tiny_640`, the same
+# weights at twice the resolution, about 3.5 h), see models/README.md.
 #
 #   scripts/train_embedded.sh [WORK_DIR]
 set -eu
@@ -22,8 +22,8 @@ wait
 for preset in bevheight_synth_tiny bevdepth_synth_tiny; do
   $BIN import "$WORK/$preset/checkpoints/epoch-0020" -o "$WORK/$preset-stage1.bpk"
 done
-# Stages 2-9: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
-# 19 694 distinct training scenes in all.
+# Stages 2-12: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
+# 24 446 distinct training scenes in all.
 PRESET=bevheight_synth_tiny
 fine_tune() { # data-seed scenes val-fraction init epochs max-steps lr warmup seed out
   $BIN synth --scenes "$2" --seed "$1" --width 640 --height 360 --val-fraction "$3" \
@@ -51,7 +51,11 @@ fine_tune 2034 2400 0.01 "$WORK/stage8/checkpoints/epoch-0002/model.bpk" \
   1 476 2e-4 20 8 "$WORK/stage9"
 fine_tune 2035 2400 0.01 "$WORK/stage9/checkpoints/epoch-0001/model.bpk" \
   1 476 1.5e-4 20 9 "$WORK/stage10"
-# Shipped: stage 10 epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
-# stage 7-10 epochs, see models/README.md.
-$BIN import "$WORK/stage10/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
+fine_tune 2036 2400 0.01 "$WORK/stage10/checkpoints/epoch-0001/model.bpk" \
+  2 952 1.5e-4 20 10 "$WORK/stage11"
+fine_tune 2037 2400 0.01 "$WORK/stage11/checkpoints/epoch-0002/model.bpk" \
+  1 476 1e-4 20 11 "$WORK/stage12"
+# Shipped: stage 12 epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-12 epochs, see models/README.md.
+$BIN import "$WORK/stage12/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
 echo "packages: $WORK/bevheight_synth_tiny_640.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"
