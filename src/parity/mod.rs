@@ -9,8 +9,8 @@
 //! - **end-to-end rows** (`e2e …`) run the whole network from `img_input`. Downstream of the
 //!   HeightNet ASPP the golden's random weights are ill-conditioned (a 1e-7 input perturbation
 //!   moves `dcn_in` by about 1e-4, 9e-5 to over 1e-4 with the CPU's float kernels: float32
-//!   summation order alone reaches ~1e-3), so those rows are
-//!   asserted against [`E2E_TOL`], **looser than the README**; the table shows both verdicts.
+//!   summation order alone reaches ~1e-3), so those rows are asserted against [`E2E_TOL`],
+//!   **looser than the README**; the table shows both verdicts.
 //!
 //! Names recognised (golden README): `frustum`, `mlp_input_raw`, `geom_xyz`, `geom_voxel_int`,
 //! `img_feats`, `height_net.{reduce_conv,dcn_in,dcn_offset,dcn_out}`, `context`,

@@ -173,18 +173,19 @@ fn height_branch_is_ill_conditioned() {
     let hn = &model.backbone.height_net;
     let x: Tensor<4> = to_device(&g["height_net.reduce_conv"], &device);
     let mlp: Tensor<2> = to_device(&g["mlp_input_raw"], &device);
-    // Deterministic ±1e-7 checkerboard perturbation.
+    // Deterministic ±STEP checkerboard perturbation.
+    const STEP: f32 = 1e-7;
     let n = x.shape().num_elements();
     let signs: Vec<f32> = (0..n)
-        .map(|i| if i % 2 == 0 { 1e-7 } else { -1e-7 })
+        .map(|i| if i % 2 == 0 { STEP } else { -STEP })
         .collect();
     let noise: Tensor<4> = Tensor::from_data(TensorData::new(signs, x.dims()), &device);
     let base = hn.forward_reduced(x.clone(), mlp.clone()).dcn_in;
     let moved = hn.forward_reduced(x + noise, mlp).dcn_in;
     let change: f32 = (base - moved).abs().max().into_scalar();
-    println!("dcn_in change under a 1e-7 input perturbation: {change:.3e}");
+    println!("dcn_in change under a {STEP:e} input perturbation: {change:.3e}");
     assert!(
-        change > 300.0 * 1e-7,
+        change > 300.0 * STEP,
         "conditioning changed: {change:e}; revisit E2E_TOL"
     );
 }
