@@ -67,6 +67,11 @@ pub struct TrainArgs {
     /// previous stage's `model.bpk` with the trained parts frozen.
     #[arg(long, value_enum)]
     pub freeze: Vec<crate::train::FreezePart>,
+    /// Box-loss weights of the ten regression channels, comma-separated, in the order
+    /// `reg_x,reg_y,z,l,w,h,sin,cos,vx,vy` (official `1,1,1,1,1,1,1,1,0.5,0.5`), e.g. a
+    /// heavier heading with `…,2,2,0.5,0.5`.
+    #[arg(long, value_delimiter = ',')]
+    pub code_weights: Option<Vec<f32>>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -95,6 +100,16 @@ pub fn resolve_preset(preset: &str) -> Result<ModelConfig> {
 /// Runs the job.
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     let cfg = resolve_preset(&args.preset)?;
+    let code_weights = match &args.code_weights {
+        None => None,
+        Some(w) => Some(<[f32; 10]>::try_from(w.as_slice()).map_err(|_| {
+            anyhow::anyhow!(
+                "--code-weights takes 10 comma-separated values \
+                 (reg_x,reg_y,z,l,w,h,sin,cos,vx,vy), got {}",
+                w.len()
+            )
+        })?),
+    };
     let opts = TrainOptions {
         epochs: args.epochs,
         batch_size: args.batch_size,
@@ -112,6 +127,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         progress: !args.quiet,
         augment: args.augment,
         freeze: args.freeze.clone(),
+        code_weights,
         ..TrainOptions::default()
     };
     let report = train(&cfg, &args.data, &opts)?;
@@ -161,6 +177,30 @@ mod tests {
             .to_string();
         assert!(
             err.contains("depth-branch") && err.contains("bev-head"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn code_weights_are_ten_comma_separated_values() {
+        let base = ["bevheight", "--preset", "p", "--data", "d"];
+        let cli = Cli::try_parse_from(base).expect("no --code-weights");
+        assert_eq!(cli.train.code_weights, None);
+        let args = base
+            .iter()
+            .chain(&["--code-weights", "1,1,1,1,1,1,2,2,0.5,0.5"]);
+        let cli = Cli::try_parse_from(args).expect("ten weights");
+        assert_eq!(
+            cli.train.code_weights,
+            Some(vec![1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 0.5, 0.5])
+        );
+        let mut short = Cli::try_parse_from(base.iter().chain(&["--code-weights", "1,2"]))
+            .expect("parses")
+            .train;
+        short.preset = "bevheight_synth_tiny".into();
+        let err = run(&short).expect_err("two weights").to_string();
+        assert!(
+            err.contains("10 comma-separated values") && err.contains("got 2"),
             "{err}"
         );
     }

@@ -441,7 +441,7 @@ pub struct DecodeConfig {
 }
 
 /// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
-pub const PRESETS: [(&str, &str); 16] = [
+pub const PRESETS: [(&str, &str); 17] = [
     (
         "bevheight_golden_small",
         include_str!("../../config/models/bevheight_golden_small.yaml"),
@@ -489,6 +489,10 @@ pub const PRESETS: [(&str, &str); 16] = [
     (
         "bevheight_synth_tiny_640",
         include_str!("../../config/models/bevheight_synth_tiny_640.yaml"),
+    ),
+    (
+        "bevheight_synth_tiny_640_fine",
+        include_str!("../../config/models/bevheight_synth_tiny_640_fine.yaml"),
     ),
     (
         "bevdepth_synth_tiny",

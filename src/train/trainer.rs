@@ -71,6 +71,9 @@ pub struct TrainOptions {
     pub augment: bool,
     /// Parts of the network kept fixed (multi-stage training: see [`FreezePart`]).
     pub freeze: Vec<FreezePart>,
+    /// Weights of the ten regression channels `[reg(2), z, dim(3), rot(2), vel(2)]` in the box
+    /// loss (the official CenterPoint `code_weights` when `None`).
+    pub code_weights: Option<[f32; 10]>,
 }
 
 /// A part of the network that [`train`] can keep fixed: its parameters get no gradient and no
@@ -150,6 +153,7 @@ impl Default for TrainOptions {
             progress: true,
             augment: false,
             freeze: Vec::new(),
+            code_weights: None,
         }
     }
 }
@@ -473,7 +477,15 @@ pub fn train(
             "--batch-size and --epochs must be at least 1".into(),
         ));
     }
-    let tcfg = TargetConfig::from_model(cfg)?;
+    let mut tcfg = TargetConfig::from_model(cfg)?;
+    if let Some(weights) = opts.code_weights {
+        if let Some(bad) = weights.iter().find(|w| !w.is_finite() || **w < 0.0) {
+            return Err(TrainError::Config(format!(
+                "--code-weights: {bad} is not a finite weight ≥ 0"
+            )));
+        }
+        tcfg.code_weights = weights;
+    }
     let device = Device::flex().autodiff();
     let mut model = initial_model(cfg, opts, &device)?;
     let samples = load_samples(
@@ -665,6 +677,22 @@ mod tests {
         let mut v = w.into_data().try_into_vec::<f32>().expect("f32");
         v.extend(b.val().into_data().try_into_vec::<f32>().expect("f32"));
         v
+    }
+
+    #[test]
+    fn negative_or_nan_code_weights_are_refused_before_any_work() {
+        let cfg = ModelConfig::preset("bevheight_synth_tiny").expect("tiny");
+        for bad in [-1.0, f32::NAN] {
+            let mut weights = crate::train::targets::OFFICIAL_CODE_WEIGHTS;
+            weights[6] = bad;
+            let opts = TrainOptions {
+                code_weights: Some(weights),
+                ..TrainOptions::default()
+            };
+            let err = train(&cfg, Path::new("no-such-folder"), &opts).expect_err("bad weight");
+            assert!(matches!(err, TrainError::Config(_)), "{err}");
+            assert!(err.to_string().contains("--code-weights"), "{err}");
+        }
     }
 
     #[test]
