@@ -4,8 +4,8 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-12 at 352x640 (`bevheight_synth_tiny_640`, the same
-# weights at twice the resolution, about 3.5 h), see models/README.md.
+# (about 4.5 h of one core), stages 8-15 at 352x640 (`bevheight_synth_tiny_640`, the same
+# weights at twice the resolution, about 5 h), see models/README.md.
 #
 #   scripts/train_embedded.sh [WORK_DIR]
 set -eu
@@ -22,16 +22,17 @@ wait
 for preset in bevheight_synth_tiny bevdepth_synth_tiny; do
   $BIN import "$WORK/$preset/checkpoints/epoch-0020" -o "$WORK/$preset-stage1.bpk"
 done
-# Stages 2-12: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
-# 24 446 distinct training scenes in all.
+# Stages 2-15: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
+# 31 574 distinct training scenes in all.
 PRESET=bevheight_synth_tiny
 fine_tune() { # data-seed scenes val-fraction init epochs max-steps lr warmup seed out
   $BIN synth --scenes "$2" --seed "$1" --width 640 --height 360 --val-fraction "$3" \
     -o "$WORK/synth-$1"
   RAYON_NUM_THREADS=1 $BIN train --preset $PRESET --data "$WORK/synth-$1" \
     --split train --init "$4" --epochs "$5" --max-steps "$6" --batch-size 5 --lr "$7" \
-    --warmup-steps "$8" --seed "$9" --checkpoint-every 1 --out "${10}" --quiet
+    --warmup-steps "$8" --seed "$9" --checkpoint-every 1 --out "${10}" --quiet $LOSS_WEIGHTS
 }
+LOSS_WEIGHTS=
 fine_tune 2027 600 0.05 "$WORK/bevheight_synth_tiny/checkpoints/epoch-0020/model.bpk" \
   8 798 1e-3 50 1 "$WORK/stage2"
 fine_tune 2028 3000 0.02 "$WORK/stage2/checkpoints/epoch-0007/model.bpk" \
@@ -55,7 +56,15 @@ fine_tune 2036 2400 0.01 "$WORK/stage10/checkpoints/epoch-0001/model.bpk" \
   2 952 1.5e-4 20 10 "$WORK/stage11"
 fine_tune 2037 2400 0.01 "$WORK/stage11/checkpoints/epoch-0002/model.bpk" \
   1 476 1e-4 20 11 "$WORK/stage12"
-# Shipped: stage 12 epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
-# stage 7-12 epochs, see models/README.md.
-$BIN import "$WORK/stage12/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
+fine_tune 2038 2400 0.01 "$WORK/stage12/checkpoints/epoch-0001/model.bpk" \
+  1 476 1e-4 20 12 "$WORK/stage13"
+# Stages 14-15: the heading (sin, cos) weighs twice as much in the box loss.
+LOSS_WEIGHTS="--code-weights 1,1,1,1,1,1,2,2,0.5,0.5"
+fine_tune 2039 2400 0.01 "$WORK/stage13/checkpoints/epoch-0001/model.bpk" \
+  1 476 1e-4 20 13 "$WORK/stage14"
+fine_tune 2040 2400 0.01 "$WORK/stage14/checkpoints/epoch-0001/model.bpk" \
+  1 476 1e-4 20 14 "$WORK/stage15"
+# Shipped: stage 15 epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-15 epochs, see models/README.md.
+$BIN import "$WORK/stage15/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
 echo "packages: $WORK/bevheight_synth_tiny_640.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"
