@@ -72,6 +72,11 @@ pub struct TrainArgs {
     /// heavier heading with `…,2,2,0.5,0.5`.
     #[arg(long, value_delimiter = ',')]
     pub code_weights: Option<Vec<f32>>,
+    /// Read each batch's frames from disk when it is trained on instead of preprocessing them
+    /// all into memory first: for data sets larger than memory (every 1280×704 frame held takes
+    /// about 13 MB). Same result, slower by the loading.
+    #[arg(long)]
+    pub stream: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -128,6 +133,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         augment: args.augment,
         freeze: args.freeze.clone(),
         code_weights,
+        stream: args.stream,
         ..TrainOptions::default()
     };
     let report = train(&cfg, &args.data, &opts)?;

@@ -441,7 +441,7 @@ pub struct DecodeConfig {
 }
 
 /// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
-pub const PRESETS: [(&str, &str); 17] = [
+pub const PRESETS: [(&str, &str); 18] = [
     (
         "bevheight_golden_small",
         include_str!("../../config/models/bevheight_golden_small.yaml"),
@@ -489,6 +489,10 @@ pub const PRESETS: [(&str, &str); 17] = [
     (
         "bevheight_synth_tiny_640",
         include_str!("../../config/models/bevheight_synth_tiny_640.yaml"),
+    ),
+    (
+        "bevheight_synth_tiny_1280",
+        include_str!("../../config/models/bevheight_synth_tiny_1280.yaml"),
     ),
     (
         "bevheight_synth_tiny_640_fine",
@@ -1132,6 +1136,27 @@ mod tests {
                 "{name}: {what} bin {got} ≠ {want}"
             );
         }
+    }
+
+    #[test]
+    fn synthetic_presets_share_every_weight_shape() {
+        // The 320, 640 and 1280 presets fine-tune from each other's weights, and the 0.6 m one
+        // from the 640 weights: they may differ only in the input size or the BEV grid.
+        let get = |n: &str| ModelConfig::preset(n).unwrap_or_else(|| panic!("preset {n}"));
+        let p640 = get("bevheight_synth_tiny_640");
+        for other in ["bevheight_synth_tiny", "bevheight_synth_tiny_1280"] {
+            assert_eq!(
+                differing_fields(&p640, &get(other)),
+                ["input.height", "input.width"],
+                "{other}"
+            );
+        }
+        assert_eq!(
+            differing_fields(&p640, &get("bevheight_synth_tiny_640_fine")),
+            ["decode.voxel_size", "grid.x", "grid.y"]
+        );
+        let p1280 = get("bevheight_synth_tiny_1280");
+        assert_eq!((p1280.input.width, p1280.input.height), (1280, 704));
     }
 
     #[test]

@@ -5,8 +5,11 @@
 //! backbone + HeightNet, per-image lift through each frame's own lift tables (two and DHFusion
 //! for BEVHeight++), batched BEV head, CenterHead loss, backward, global-norm clipping, AdamW at
 //! the scheduled rate. Checkpoints are written at epoch ends; `--resume` continues from one;
-//! [`FreezePart`]s stay fixed for multi-stage training.
+//! [`FreezePart`]s stay fixed for multi-stage training. The frames are preprocessed once and
+//! held in memory, or — [`TrainOptions::stream`] — read from disk for each batch, with the same
+//! result either way.
 
+use std::borrow::Cow;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -74,6 +77,10 @@ pub struct TrainOptions {
     /// Weights of the ten regression channels `[reg(2), z, dim(3), rot(2), vel(2)]` in the box
     /// loss (the official CenterPoint `code_weights` when `None`).
     pub code_weights: Option<[f32; 10]>,
+    /// Read and preprocess each batch's frames from disk when it is trained on, instead of
+    /// holding every preprocessed frame in memory (a 1280×704 input takes about 13 MB a frame
+    /// held). The same steps, slower by the loading.
+    pub stream: bool,
 }
 
 /// A part of the network that [`train`] can keep fixed: its parameters get no gradient and no
@@ -154,6 +161,7 @@ impl Default for TrainOptions {
             augment: false,
             freeze: Vec::new(),
             code_weights: None,
+            stream: false,
         }
     }
 }
@@ -413,6 +421,87 @@ pub fn load_samples(
     Ok(samples)
 }
 
+/// The training frames: preprocessed up front, or listed and read when a batch needs them.
+enum Frames {
+    /// Every frame preprocessed and held ([`load_samples`]).
+    Held(Vec<Sample>),
+    /// Frame ids, each read and preprocessed when its batch comes up.
+    Streamed {
+        /// The data folder.
+        root: PathBuf,
+        /// Frame ids of the split, sorted as [`list_ids`] gives them.
+        ids: Vec<String>,
+    },
+}
+
+impl Frames {
+    /// The frames of `opts.split` under `data`, held or streamed as `opts.stream` says; raw
+    /// images are kept for `opts.augment`.
+    fn open(
+        data: &Path,
+        cfg: &ModelConfig,
+        tcfg: &TargetConfig,
+        opts: &TrainOptions,
+        device: &Device,
+    ) -> Result<Self, TrainError> {
+        if opts.stream {
+            let ids = list_ids(data, opts.split)?;
+            tracing::info!(
+                frames = ids.len(),
+                "streaming frames from {}",
+                data.display()
+            );
+            return Ok(Self::Streamed {
+                root: data.to_path_buf(),
+                ids,
+            });
+        }
+        let samples = load_samples(
+            data,
+            cfg,
+            tcfg,
+            opts.split,
+            device,
+            opts.progress,
+            opts.augment,
+        )?;
+        Ok(Self::Held(samples))
+    }
+
+    /// Number of frames.
+    fn len(&self) -> usize {
+        match self {
+            Self::Held(samples) => samples.len(),
+            Self::Streamed { ids, .. } => ids.len(),
+        }
+    }
+
+    /// The frames at `indices`, borrowed when held, read from disk when streamed.
+    fn batch(
+        &self,
+        indices: &[usize],
+        cfg: &ModelConfig,
+        tcfg: &TargetConfig,
+        keep_raw: bool,
+        device: &Device,
+    ) -> Result<Vec<Cow<'_, Sample>>, TrainError> {
+        indices
+            .iter()
+            .map(|&i| match self {
+                Self::Held(samples) => Ok(Cow::Borrowed(&samples[i])),
+                Self::Streamed { root, ids } => {
+                    let sample = if keep_raw {
+                        load_sample_keep_raw(root, &ids[i], cfg, tcfg, device)
+                    } else {
+                        load_sample(root, &ids[i], cfg, tcfg, device)
+                    };
+                    sample.map(Cow::Owned)
+                }
+            })
+            .collect()
+    }
+}
+
 fn bar(len: u64, visible: bool, template: &str) -> ProgressBar {
     if !visible {
         return ProgressBar::hidden();
@@ -488,16 +577,8 @@ pub fn train(
     }
     let device = Device::flex().autodiff();
     let mut model = initial_model(cfg, opts, &device)?;
-    let samples = load_samples(
-        data,
-        cfg,
-        &tcfg,
-        opts.split,
-        &device,
-        opts.progress,
-        opts.augment,
-    )?;
-    let n = samples.len();
+    let frames = Frames::open(data, cfg, &tcfg, opts, &device)?;
+    let n = frames.len();
     let steps_per_epoch = n.div_ceil(opts.batch_size);
     let total_steps = opts.epochs * steps_per_epoch;
     let schedule = LrSchedule {
@@ -560,23 +641,22 @@ pub fn train(
                 break 'epochs;
             }
             let t0 = Instant::now();
-            let augmented = chunk
-                .iter()
+            let batch = frames
+                .batch(chunk, cfg, &tcfg, opts.augment, &device)?
+                .into_iter()
                 .enumerate()
-                .map(|(slot, &i)| {
-                    if !opts.augment {
-                        return Ok(None);
+                .map(|(slot, sample)| {
+                    let draw = opts
+                        .augment
+                        .then(|| augmentation_draw(opts.seed, step, slot))
+                        .flatten();
+                    match draw {
+                        Some(a) => augment(&sample, &a, cfg, &device).map(Cow::Owned),
+                        None => Ok(sample),
                     }
-                    augmentation_draw(opts.seed, step, slot)
-                        .map(|a| augment(&samples[i], &a, cfg, &device))
-                        .transpose()
                 })
                 .collect::<Result<Vec<_>, TrainError>>()?;
-            let batch: Vec<&Sample> = chunk
-                .iter()
-                .zip(&augmented)
-                .map(|(&i, a)| a.as_ref().unwrap_or(&samples[i]))
-                .collect();
+            let batch: Vec<&Sample> = batch.iter().map(AsRef::as_ref).collect();
             let lr = schedule.at(step);
             let (next, stats) = train_step(model, &mut optim, &batch, lr, &ctx)?;
             model = next;

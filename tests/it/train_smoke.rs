@@ -112,6 +112,57 @@ fn resumed_run_continues_exactly() {
 }
 
 #[test]
+fn streamed_frames_train_like_held_ones() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let data = dir.path().join("data");
+    synth(&data, 5, 9);
+    // Fixed starting weights: burn's device RNG is shared with the tests running beside this one.
+    let mut first = options(1, 5);
+    first.out = Some(dir.path().join("init"));
+    train(&tiny(), &data, &first).expect("initial run");
+    let init = dir.path().join("init/checkpoints/epoch-0001/model.bpk");
+    // Batches of 2 over 5 frames (the last one short), with the augmentation drawing per slot.
+    let run = |stream: bool| {
+        let mut opts = options(1, 2);
+        opts.init = Some(init.clone());
+        opts.augment = true;
+        opts.stream = stream;
+        train(&tiny(), &data, &opts).expect("run")
+    };
+    let (held, streamed) = (run(false), run(true));
+    assert_eq!(held.num_samples, 5);
+    assert_eq!(streamed.num_samples, 5);
+    assert_eq!(held.steps.len(), 3);
+    assert_eq!(streamed.steps.len(), 3);
+    for (a, b) in held.steps.iter().zip(&streamed.steps) {
+        let rel = (a.loss - b.loss).abs() / a.loss;
+        assert!(
+            rel < 1e-5,
+            "step {}: held {} vs streamed {}",
+            a.step,
+            a.loss,
+            b.loss
+        );
+        assert_eq!(a.lr, b.lr);
+    }
+    // A frame that turns bad after listing is named when its batch comes up.
+    let bad = data
+        .join("label/camera")
+        .read_dir()
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    std::fs::write(&bad, "not json").unwrap();
+    let mut opts = options(1, 2);
+    opts.stream = true;
+    let err = train(&tiny(), &data, &opts).expect_err("bad label");
+    let id = bad.file_stem().unwrap().to_string_lossy().to_string();
+    assert!(err.to_string().contains(&id), "{err}");
+}
+
+#[test]
 fn augmentation_draws_follow_the_official_distributions() {
     use bevheight::train::dataset::augmentation_draw;
     let draws: Vec<_> = (0..4000).map(|s| augmentation_draw(3, s, s % 5)).collect();
