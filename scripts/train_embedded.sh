@@ -4,8 +4,8 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-15 at 352x640 (`bevheight_synth_tiny_640`, the same
-# weights at twice the resolution, about 5 h), see models/README.md.
+# (about 4.5 h of one core), stages 8-16 at 352x640 (`bevheight_synth_tiny_640`, the same
+# weights at twice the resolution, about 5.5 h), see models/README.md.
 #
 #   scripts/train_embedded.sh [WORK_DIR]
 set -eu
@@ -22,8 +22,8 @@ wait
 for preset in bevheight_synth_tiny bevdepth_synth_tiny; do
   $BIN import "$WORK/$preset/checkpoints/epoch-0020" -o "$WORK/$preset-stage1.bpk"
 done
-# Stages 2-15: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
-# 31 574 distinct training scenes in all.
+# Stages 2-16: the height model fine-tuned on fresh scenes each time (new seeds), so it sees
+# 33 950 distinct training scenes in all.
 PRESET=bevheight_synth_tiny
 fine_tune() { # data-seed scenes val-fraction init epochs max-steps lr warmup seed out
   $BIN synth --scenes "$2" --seed "$1" --width 640 --height 360 --val-fraction "$3" \
@@ -58,13 +58,15 @@ fine_tune 2037 2400 0.01 "$WORK/stage11/checkpoints/epoch-0002/model.bpk" \
   1 476 1e-4 20 11 "$WORK/stage12"
 fine_tune 2038 2400 0.01 "$WORK/stage12/checkpoints/epoch-0001/model.bpk" \
   1 476 1e-4 20 12 "$WORK/stage13"
-# Stages 14-15: the heading (sin, cos) weighs twice as much in the box loss.
+# Stages 14-16: the heading (sin, cos) weighs twice as much in the box loss.
 LOSS_WEIGHTS="--code-weights 1,1,1,1,1,1,2,2,0.5,0.5"
 fine_tune 2039 2400 0.01 "$WORK/stage13/checkpoints/epoch-0001/model.bpk" \
   1 476 1e-4 20 13 "$WORK/stage14"
 fine_tune 2040 2400 0.01 "$WORK/stage14/checkpoints/epoch-0001/model.bpk" \
   1 476 1e-4 20 14 "$WORK/stage15"
-# Shipped: stage 15 epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
-# stage 7-15 epochs, see models/README.md.
-$BIN import "$WORK/stage15/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
+fine_tune 2041 2400 0.01 "$WORK/stage15/checkpoints/epoch-0001/model.bpk" \
+  1 476 1e-4 20 15 "$WORK/stage16"
+# Shipped: stage 16 epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-18 epochs, see models/README.md.
+$BIN import "$WORK/stage16/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
 echo "packages: $WORK/bevheight_synth_tiny_640.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"
