@@ -77,6 +77,12 @@ pub struct TrainArgs {
     /// about 13 MB). Same result, slower by the loading.
     #[arg(long)]
     pub stream: bool,
+    /// Supervise the height distribution with each frame's `height/{id}.png` (the surface
+    /// height per pixel `bevheight synth` writes): binary cross-entropy against the bin of
+    /// each feature cell's lowest surface, times this weight (BEVHeight++'s `get_height_loss`
+    /// uses 3). Augmented draws (`--augment`) go without it.
+    #[arg(long, value_name = "WEIGHT")]
+    pub height_loss: Option<f32>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -134,6 +140,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         freeze: args.freeze.clone(),
         code_weights,
         stream: args.stream,
+        height_loss: args.height_loss,
         ..TrainOptions::default()
     };
     let report = train(&cfg, &args.data, &opts)?;

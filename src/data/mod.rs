@@ -1,7 +1,8 @@
-//! Data: dataset readers and converters, the ground-truth side channel, boxes on the wire,
-//! and the synthetic roadside scene generator.
+//! Data: dataset readers and converters, per-pixel height maps, the ground-truth side channel,
+//! boxes on the wire, and the synthetic roadside scene generator.
 
 pub mod convert;
+pub mod height_map;
 pub mod sidecar;
 pub mod synth;
 pub mod wire;

@@ -18,10 +18,12 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, Normal};
 
 use super::TrainError;
+use super::height_labels::height_labels;
 use super::preprocess::preprocess;
 use super::targets::{GtBox, TargetConfig, TaskTargets, build_targets};
 use crate::calib::Calibration;
 use crate::calib::formats::dair::{frame_calib_paths as calib_paths, load_pair};
+use crate::data::height_map::{HeightMap, height_map_path};
 use crate::eval::dair::{nuscenes_class_of_dair, read_dair_labels};
 use crate::geometry::Geometry;
 use crate::geometry::perturb::{OfficialAugmentation, official_augmentation};
@@ -56,6 +58,10 @@ pub struct Sample {
     pub boxes: Vec<GtBox>,
     /// The decoded image and its calibration, kept when training augments (see [`augment`]).
     pub raw: Option<Arc<(RgbImage, Calibration)>>,
+    /// Height-bin label per image-feature cell (see [`height_labels`]), read from
+    /// `height/{id}.png` when the height loss is on; `None` otherwise and for augmented draws
+    /// (their warped image has no warped height map yet).
+    pub height_labels: Option<Vec<i32>>,
 }
 
 const SPLIT_FILE: &str = "single-infrastructure-split-data.json";
@@ -179,17 +185,58 @@ fn load(
     let (img, calib) = read_raw(root, id)?;
     let boxes = read_boxes(root, id)?;
     let task_targets = build_targets(&boxes, targets);
-    let mut sample =
-        sample_from(id, &img, &calib, boxes, task_targets, cfg, device).map_err(|message| {
-            TrainError::Data {
-                path: calib_paths(root, id).0,
-                message,
-            }
-        })?;
+    let heights = match targets.height_loss {
+        Some(_) => Some(read_height_map(root, id, &img)?),
+        None => None,
+    };
+    let mut sample = sample_from(
+        id,
+        &img,
+        &calib,
+        boxes,
+        task_targets,
+        heights.as_ref(),
+        cfg,
+        device,
+    )
+    .map_err(|message| TrainError::Data {
+        path: calib_paths(root, id).0,
+        message,
+    })?;
     if keep_raw {
         sample.raw = Some(Arc::new((img, calib)));
     }
     Ok(sample)
+}
+
+/// Reads `height/{id}.png`, which must have the image's size.
+///
+/// # Errors
+/// [`TrainError::Data`] naming the height map when it is missing, unreadable or of another size.
+fn read_height_map(root: &Path, id: &str, img: &RgbImage) -> Result<HeightMap, TrainError> {
+    let path = height_map_path(root, id);
+    let data_err = |message: String| TrainError::Data {
+        path: path.clone(),
+        message,
+    };
+    if !path.exists() {
+        return Err(data_err(
+            "missing: the height loss needs the height maps `bevheight synth` writes \
+             (regenerate the data, or train without --height-loss)"
+                .into(),
+        ));
+    }
+    let map = HeightMap::read_png(&path).map_err(data_err)?;
+    if (map.width, map.height) != img.dimensions() {
+        return Err(data_err(format!(
+            "is {}×{}, its image {}×{}: a height map has the image's size",
+            map.width,
+            map.height,
+            img.width(),
+            img.height()
+        )));
+    }
+    Ok(map)
 }
 
 /// Decodes `image/{id}.jpg` and its calibration pair, with the image size from the image.
@@ -217,20 +264,31 @@ fn read_raw(root: &Path, id: &str) -> Result<(RgbImage, Calibration), TrainError
 }
 
 /// A sample from a decoded image and its calibration (lift table, MLP input, preprocessed
-/// image); `raw` is left empty.
+/// image, height labels from `heights`); `raw` is left empty.
 ///
 /// # Errors
 /// The geometry error as text (a calibration the preset's grid cannot use).
+#[allow(clippy::too_many_arguments)]
 fn sample_from(
     id: &str,
     img: &RgbImage,
     calib: &Calibration,
     boxes: Vec<GtBox>,
     targets: Vec<TaskTargets>,
+    heights: Option<&HeightMap>,
     cfg: &ModelConfig,
     device: &Device,
 ) -> Result<Sample, String> {
     let geo = Geometry::build(calib, &cfg.geometry_config(), 0).map_err(|e| e.to_string())?;
+    let height_labels = heights.map(|map| {
+        height_labels(
+            map,
+            &geo.ida,
+            cfg.input.downsample_factor,
+            &cfg.height_spec().values(),
+            cfg.bins.max_m,
+        )
+    });
     Ok(Sample {
         id: id.to_string(),
         image: preprocess(img, &geo.ida, &cfg.input),
@@ -243,6 +301,7 @@ fn sample_from(
         targets,
         boxes,
         raw: None,
+        height_labels,
     })
 }
 
@@ -305,6 +364,7 @@ pub fn augment(
         &calib,
         sample.boxes.clone(),
         sample.targets.clone(),
+        None,
         cfg,
         device,
     )

@@ -52,6 +52,45 @@ pub fn gaussian_focal_loss_sum(
     (pos_loss + neg_loss).sum()
 }
 
+/// The height loss ([BHP] `get_height_loss`, after BEVDepth's `get_depth_loss`): binary
+/// cross-entropy between the height distribution and the one-hot bin label of each labelled
+/// cell, summed over the bins and averaged over the labelled cells (`prob` clamped to
+/// `[1e-6, 1 − 1e-6]` inside the logs). `labels[b]` holds image `b`'s labels, row-major
+/// `fH × fW`, [`NO_LABEL`](super::height_labels::NO_LABEL) where there is none.
+///
+/// # Shapes
+/// - `prob`: softmax over the height bins `[batch, D, fH, fW]` → `[1]`
+///
+/// # Panics
+/// If a label list does not have `fH · fW` entries or a label is `≥ D`.
+pub fn height_bce(prob: Tensor<4>, labels: &[&[i32]]) -> Tensor<1> {
+    let [b, d, h, w] = prob.dims();
+    let device = prob.device();
+    let hw = h * w;
+    let mut one_hot = vec![0f32; b * d * hw];
+    let mut mask = vec![0f32; b * hw];
+    for (img, cells) in labels.iter().enumerate() {
+        assert_eq!(cells.len(), hw, "one height label per feature cell");
+        for (cell, &label) in cells.iter().enumerate() {
+            if label < 0 {
+                continue;
+            }
+            let label = label as usize;
+            assert!(label < d, "height label {label} of {d} bins");
+            one_hot[(img * d + label) * hw + cell] = 1.0;
+            mask[img * hw + cell] = 1.0;
+        }
+    }
+    let labelled = mask.iter().filter(|&&m| m > 0.0).count();
+    let y = Tensor::<4>::from_data(TensorData::new(one_hot, [b, d, h, w]), &device);
+    let mask = Tensor::<4>::from_data(TensorData::new(mask, [b, 1, h, w]), &device);
+    let p = prob.clamp(1e-6, 1.0 - 1e-6);
+    let bce = (y.clone() * p.clone().log()
+        + y.neg().add_scalar(1.0) * p.neg().add_scalar(1.0).log())
+    .neg();
+    (bce * mask).sum().div_scalar(labelled.max(1) as f32)
+}
+
 /// Weighted L1 summed over every element: `Σ |pred − target| · weight`.
 ///
 /// # Shapes
@@ -193,6 +232,19 @@ mod tests {
     }
 
     #[test]
+    fn height_bce_sums_the_bins_and_averages_the_labelled_cells() {
+        // Two bins, three cells: (0.7, 0.3) labelled 0, (0.2, 0.8) labelled 1, the third
+        // unlabelled. Cell losses: −ln 0.7 − ln 0.7 and −ln 0.8 − ln 0.8; mean over 2 cells.
+        let prob = t4(vec![0.7, 0.2, 0.5, 0.3, 0.8, 0.5], [1, 2, 1, 3]);
+        let got = height_bce(prob, &[&[0, 1, -1]]).into_scalar::<f32>();
+        let want = (-2.0 * 0.7f32.ln() - 2.0 * 0.8f32.ln()) / 2.0;
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        // No labelled cell: zero, not NaN.
+        let prob = t4(vec![0.5; 6], [1, 2, 1, 3]);
+        assert_eq!(height_bce(prob, &[&[-1, -1, -1]]).into_scalar::<f32>(), 0.0);
+    }
+
+    #[test]
     fn clip_sigmoid_clamps_both_ends() {
         let v = clip_sigmoid(t4(vec![-30.0, 0.0, 30.0], [1, 1, 1, 3]))
             .into_data()
@@ -218,6 +270,7 @@ mod tests {
             max_objs: 500,
             code_weights: super::super::targets::OFFICIAL_CODE_WEIGHTS,
             tasks: vec![vec!["car".into()]],
+            height_loss: None,
         };
         let zeros = |c: usize| t4(vec![0.0; 2 * c], [1, c, 1, 2]);
         let out = TaskOutput {

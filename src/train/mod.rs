@@ -16,6 +16,7 @@
 pub mod checkpoint;
 pub mod clip;
 pub mod dataset;
+pub mod height_labels;
 pub mod loss;
 pub mod preprocess;
 pub mod schedule;

@@ -45,6 +45,10 @@ pub struct TargetConfig {
     pub code_weights: [f32; 10],
     /// Class names of every task, in heatmap channel order.
     pub tasks: Vec<Vec<String>>,
+    /// Weight of the height loss (the height distribution against each frame's
+    /// `height/{id}.png`, see [`height_labels`](super::height_labels)); `None`: no height loss,
+    /// as the official DAIR-V2X-I recipe (which has no LiDAR heights).
+    pub height_loss: Option<f32>,
 }
 
 impl TargetConfig {
@@ -101,6 +105,7 @@ impl TargetConfig {
                 .iter()
                 .map(|t| t.class_names.clone())
                 .collect(),
+            height_loss: None,
         })
     }
 

@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Tensor, TensorData};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -28,7 +29,8 @@ use super::clip::clip_global_norm;
 use super::dataset::{
     Sample, Split, augment, augmentation_draw, list_ids, load_sample, load_sample_keep_raw,
 };
-use super::loss::center_head_loss;
+use super::height_labels::NO_LABEL;
+use super::loss::{center_head_loss, height_bce};
 use super::schedule::LrSchedule;
 use super::targets::TargetConfig;
 use crate::model::{BevHeight, ModelConfig, PoolIndex, TaskOutput, weights};
@@ -81,6 +83,9 @@ pub struct TrainOptions {
     /// holding every preprocessed frame in memory (a 1280×704 input takes about 13 MB a frame
     /// held). The same steps, slower by the loading.
     pub stream: bool,
+    /// Weight of the height loss against `height/{id}.png` (see
+    /// [`height_labels`](super::height_labels)); `None`: off (the official DAIR-V2X-I recipe).
+    pub height_loss: Option<f32>,
 }
 
 /// A part of the network that [`train`] can keep fixed: its parameters get no gradient and no
@@ -162,6 +167,7 @@ impl Default for TrainOptions {
             freeze: Vec::new(),
             code_weights: None,
             stream: false,
+            height_loss: None,
         }
     }
 }
@@ -179,6 +185,8 @@ pub struct StepLog {
     pub heatmap: f32,
     /// Σ regression losses over tasks (weight included).
     pub bbox: f32,
+    /// The height loss, weight included (0 without `--height-loss`).
+    pub height: f32,
     /// Learning rate used.
     pub lr: f64,
     /// Global gradient norm before clipping.
@@ -220,6 +228,16 @@ pub fn forward_batch(
     mlp_input: Tensor<2>,
     pools: &[&[PoolIndex]],
 ) -> Vec<TaskOutput> {
+    forward_batch_with_bins(model, img, mlp_input, pools).0
+}
+
+/// [`forward_batch`] that also returns the HeightNet's bin logits `[batch, ΣD, fH, fW]`.
+fn forward_batch_with_bins(
+    model: &BevHeight,
+    img: Tensor<4>,
+    mlp_input: Tensor<2>,
+    pools: &[&[PoolIndex]],
+) -> (Vec<TaskOutput>, Tensor<4>) {
     let feats = model.image_features(img);
     let hn = model.backbone.height_net.forward(feats, mlp_input);
     let bev = pools
@@ -235,7 +253,26 @@ pub fn forward_batch(
                 .bev_feat
         })
         .collect();
-    model.head.forward(Tensor::cat(bev, 0))
+    (model.head.forward(Tensor::cat(bev, 0)), hn.height_logits)
+}
+
+/// The height loss of a batch: the softmax over the height lift's bins of `logits` against
+/// each sample's labels (a sample without labels contributes none), times `weight`.
+fn height_loss(logits: Tensor<4>, batch: &[&Sample], cfg: &ModelConfig, weight: f32) -> Tensor<1> {
+    let offset: usize = cfg
+        .lifts()
+        .iter()
+        .take_while(|l| !l.is_height())
+        .map(|l| l.len())
+        .sum();
+    let prob = softmax(logits.narrow(1, offset, cfg.bins.count), 1);
+    let (fh, fw) = cfg.feature_size();
+    let none = vec![NO_LABEL; fh * fw];
+    let labels: Vec<&[i32]> = batch
+        .iter()
+        .map(|s| s.height_labels.as_deref().unwrap_or(&none))
+        .collect();
+    height_bce(prob, &labels).mul_scalar(weight)
 }
 
 /// Forces the lazy initialisation of every float parameter.
@@ -269,6 +306,8 @@ pub struct StepStats {
     pub heatmap: f32,
     /// Σ regression losses.
     pub bbox: f32,
+    /// The height loss, weight included (0 when off).
+    pub height: f32,
     /// Global gradient norm before clipping.
     pub grad_norm: f32,
 }
@@ -287,9 +326,15 @@ pub fn train_step(
 ) -> Result<(BevHeight, StepStats), TrainError> {
     let (img, mlp) = batch_tensors(batch, ctx.cfg, ctx.device);
     let pools: Vec<&[PoolIndex]> = batch.iter().map(|s| s.pools.as_slice()).collect();
-    let outputs = forward_batch(&model, img, mlp, &pools);
+    let (outputs, bin_logits) = forward_batch_with_bins(&model, img, mlp, &pools);
     let targets: Vec<_> = batch.iter().map(|s| s.targets.clone()).collect();
-    let loss = center_head_loss(&outputs, &targets, ctx.targets);
+    let mut loss = center_head_loss(&outputs, &targets, ctx.targets);
+    let mut height = 0.0;
+    if let Some(weight) = ctx.targets.height_loss {
+        let h = height_loss(bin_logits, batch, ctx.cfg, weight);
+        height = h.clone().into_scalar::<f32>();
+        loss.total = loss.total + h;
+    }
     let total = loss.total.clone().into_scalar::<f32>();
     if !total.is_finite() {
         return Err(TrainError::Config(format!(
@@ -305,6 +350,7 @@ pub fn train_step(
             loss: total,
             heatmap: loss.heatmap.iter().sum(),
             bbox: loss.bbox.iter().sum(),
+            height,
             grad_norm,
         },
     ))
@@ -513,7 +559,7 @@ fn bar(len: u64, visible: bool, template: &str) -> ProgressBar {
     b
 }
 
-const CSV_HEADER: &str = "step,epoch,loss,heatmap,bbox,lr,grad_norm,samples_per_s";
+const CSV_HEADER: &str = "step,epoch,loss,heatmap,bbox,lr,grad_norm,samples_per_s,height";
 
 /// Opens `out/loss.csv`: a new log, or — resuming from a checkpoint taken after `steps_done`
 /// steps — the old log cut back to its first `steps_done` steps, so the steps the interrupted
@@ -574,6 +620,19 @@ pub fn train(
             )));
         }
         tcfg.code_weights = weights;
+    }
+    if let Some(weight) = opts.height_loss {
+        if !weight.is_finite() || weight <= 0.0 {
+            return Err(TrainError::Config(format!(
+                "--height-loss: {weight} is not a finite weight > 0"
+            )));
+        }
+        if !cfg.lifts().iter().any(|l| l.is_height()) {
+            return Err(TrainError::Config(
+                "--height-loss needs a height lift: this preset lifts by depth only".into(),
+            ));
+        }
+        tcfg.height_loss = Some(weight);
     }
     let device = Device::flex().autodiff();
     let mut model = initial_model(cfg, opts, &device)?;
@@ -667,6 +726,7 @@ pub fn train(
                 loss: stats.loss,
                 heatmap: stats.heatmap,
                 bbox: stats.bbox,
+                height: stats.height,
                 lr,
                 grad_norm: stats.grad_norm,
                 samples_per_s: batch.len() as f32 / t0.elapsed().as_secs_f32(),
@@ -674,7 +734,7 @@ pub fn train(
             if let Some(f) = csv.as_mut() {
                 let _ = writeln!(
                     f,
-                    "{},{},{:.6},{:.6},{:.6},{:.3e},{:.4},{:.3}",
+                    "{},{},{:.6},{:.6},{:.6},{:.3e},{:.4},{:.3},{:.6}",
                     log.step,
                     log.epoch,
                     log.loss,
@@ -682,15 +742,17 @@ pub fn train(
                     log.bbox,
                     log.lr,
                     log.grad_norm,
-                    log.samples_per_s
+                    log.samples_per_s,
+                    log.height
                 );
             }
             progress.set_message(format!(
-                "epoch {} loss {:.4} (hm {:.3} box {:.3}) lr {:.1e} {:.2} samples/s",
+                "epoch {} loss {:.4} (hm {:.3} box {:.3} height {:.3}) lr {:.1e} {:.2} samples/s",
                 epoch + 1,
                 log.loss,
                 log.heatmap,
                 log.bbox,
+                log.height,
                 log.lr,
                 log.samples_per_s
             ));

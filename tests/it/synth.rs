@@ -5,6 +5,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use bevheight::cli::synth::{SynthArgs, run};
+use bevheight::data::height_map::{HeightMap, height_map_path};
 use bevheight::data::synth::labels::{
     DairLabel, occlusion_state, projected_hull, truncation_state,
 };
@@ -69,6 +70,59 @@ fn projected_3d_boxes_enclose_their_visible_pixels() {
     assert!(
         checked > 1000,
         "too few object pixels to mean anything: {checked}"
+    );
+}
+
+/// The height map's 3D point of every object pixel (the pixel ray lifted to the stored height)
+/// lies in that object's labelled box; the road and everything else is at or above z = 0, and
+/// most of the image is road at height 0.
+#[test]
+fn surface_heights_put_object_pixels_inside_their_boxes() {
+    let (mut inside, mut road) = (0usize, 0usize);
+    for s in scenes() {
+        let heights = s.buffers.surface_heights(&s.camera);
+        let w = s.buffers.width;
+        for (i, &h) in heights.iter().enumerate() {
+            let id = s.buffers.ids[i];
+            if !h.is_finite() {
+                assert!(
+                    s.buffers.depth[i].is_infinite(),
+                    "pixel {i}: drawn but no height"
+                );
+                continue;
+            }
+            assert!(h > -1e-3, "pixel {i}: height {h} below the road");
+            if id == 0 {
+                road += usize::from(h.abs() < 1e-3);
+                continue;
+            }
+            let (u, v) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+            let (p, depth) = s.camera.lift_to_plane(u, v, f64::from(h)).unwrap();
+            assert!(
+                (depth - f64::from(s.buffers.depth[i])).abs() < 1e-3 * depth.max(1.0),
+                "pixel {i}: lifting to its height misses its depth"
+            );
+            let obj = &s.objects[id as usize - 1];
+            let (sn, cs) = obj.yaw.sin_cos();
+            let (dx, dy) = (p.x - obj.centre.x, p.y - obj.centre.y);
+            let (lx, ly) = (cs * dx + sn * dy, -sn * dx + cs * dy);
+            let tol = 0.02;
+            assert!(
+                lx.abs() <= obj.dims.l / 2.0 + tol
+                    && ly.abs() <= obj.dims.w / 2.0 + tol
+                    && p.z <= obj.dims.h + tol,
+                "pixel {i} of object {id} at local ({lx:.3}, {ly:.3}, {:.3}) outside {:?}",
+                p.z,
+                obj.dims
+            );
+            inside += 1;
+        }
+    }
+    assert!(inside > 1000, "too few object pixels: {inside}");
+    let total = SCENES as usize * scenes()[0].buffers.width * scenes()[0].buffers.height;
+    assert!(
+        road > total / 4,
+        "road pixels at height 0: {road} of {total}"
     );
 }
 
@@ -264,7 +318,7 @@ fn same_seed_gives_byte_identical_files() {
         read_tree(b.path()),
         read_tree(c.path()),
     );
-    assert_eq!(ta.len(), 3 * 5 + 2, "{:?}", ta.keys().collect::<Vec<_>>());
+    assert_eq!(ta.len(), 3 * 6 + 2, "{:?}", ta.keys().collect::<Vec<_>>());
     assert_eq!(ta, tb);
     assert_ne!(ta.get("image/000000.jpg"), tc.get("image/000000.jpg"));
 }
@@ -332,6 +386,17 @@ fn written_files_parse_back_into_the_same_objects() {
         assert_eq!(t, scene.camera.t);
         let img = image::open(root.join(&e.image_path)).unwrap();
         assert_eq!((img.width(), img.height()), (a.width, a.height));
+        let id = e
+            .image_path
+            .trim_start_matches("image/")
+            .trim_end_matches(".jpg");
+        let heights = HeightMap::read_png(&height_map_path(root, id)).unwrap();
+        let want = HeightMap::from_metres(
+            a.width,
+            a.height,
+            &scene.buffers.surface_heights(&scene.camera),
+        );
+        assert_eq!(heights, want, "height/{id}.png");
         // From the files alone, DAIR conventions: the label's 3D box projects around its 2D box.
         for l in &labels {
             let (c, d) = (&l.location, &l.dimensions);

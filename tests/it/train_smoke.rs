@@ -362,3 +362,65 @@ fn frozen_parts_keep_their_weights_bit_identical() {
     let err = train(&cfg, dir.path(), &opts).expect_err("all frozen");
     assert!(err.to_string().contains("nothing would train"), "{err}");
 }
+
+/// `--height-loss`: the labels come from the rendered height maps, the height loss falls while
+/// the detector trains, BEVHeight++ supervises only its height bins, and a missing height map
+/// or a depth-only preset is refused with the reason.
+#[test]
+fn height_loss_learns_the_rendered_heights() {
+    use bevheight::train::TargetConfig;
+    use bevheight::train::dataset::load_sample;
+    use bevheight::train::height_labels::NO_LABEL;
+    let dir = tempfile::tempdir().expect("tempdir");
+    synth(dir.path(), 5, 11);
+    let cfg = tiny();
+    let mut tcfg = TargetConfig::from_model(&cfg).expect("targets");
+    let device = burn::tensor::Device::flex();
+    let plain = load_sample(dir.path(), "000000", &cfg, &tcfg, &device).expect("sample");
+    assert_eq!(plain.height_labels, None);
+    tcfg.height_loss = Some(1.0);
+    let s = load_sample(dir.path(), "000000", &cfg, &tcfg, &device).expect("sample");
+    let labels = s.height_labels.expect("labels");
+    let (fh, fw) = cfg.feature_size();
+    assert_eq!(labels.len(), fh * fw);
+    // The road (bin 0) fills the bottom row; objects give higher bins elsewhere.
+    assert!(labels[(fh - 1) * fw..].iter().filter(|&&l| l == 0).count() > fw / 2);
+    assert!(labels.iter().any(|&l| l > 4), "{labels:?}");
+    assert!(
+        labels
+            .iter()
+            .all(|&l| l == NO_LABEL || (0..32).contains(&l))
+    );
+
+    // 12 steps of batch 5. Measured once: height loss 4.45, 4.23, 3.87 … 0.97, 0.87, 0.80.
+    let mut opts = options(12, 5);
+    opts.height_loss = Some(1.0);
+    let report = train(&cfg, dir.path(), &opts).expect("train");
+    let height: Vec<f32> = report.steps.iter().map(|s| s.height).collect();
+    let total: Vec<f32> = report.steps.iter().map(|s| s.loss).collect();
+    eprintln!("height losses: {height:?}");
+    let (first, last) = (mean(&height[..3]), mean(&height[9..]));
+    assert!(
+        last < 0.8 * first,
+        "the height loss must fall: first 3 steps {first}, last 3 {last}"
+    );
+    assert!(mean(&total[9..]) < mean(&total[..3]) / 2.0, "{total:?}");
+
+    // BEVHeight++: the loss reads the height bins after the depth bins.
+    let plus = ModelConfig::preset("bevheight_plus_synth_tiny").expect("plus preset");
+    let mut one = options(1, 5);
+    one.height_loss = Some(1.0);
+    let r = train(&plus, dir.path(), &one).expect("plus with the height loss");
+    assert!(r.steps[0].height > 0.0 && r.steps[0].height.is_finite());
+
+    let depth = ModelConfig::preset("bevdepth_synth_tiny").expect("depth preset");
+    let err = train(&depth, dir.path(), &one).unwrap_err().to_string();
+    assert!(err.contains("height lift"), "{err}");
+
+    std::fs::remove_file(dir.path().join("height").join("000002.png")).unwrap();
+    let err = train(&cfg, dir.path(), &one).unwrap_err().to_string();
+    assert!(
+        err.contains("000002.png") && err.contains("--height-loss"),
+        "{err}"
+    );
+}

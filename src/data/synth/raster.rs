@@ -43,6 +43,24 @@ impl Buffers {
         }
     }
 
+    /// Height above the road (road-frame z, metres) of the surface seen at each pixel centre,
+    /// row-major; `NaN` where nothing was drawn. The supervision of the height loss.
+    pub fn surface_heights(&self, cam: &SynthCamera) -> Vec<f32> {
+        let centre = cam.centre();
+        let r_t = cam.r.transpose();
+        (0..self.height)
+            .flat_map(|y| (0..self.width).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                let z = self.depth[y * self.width + x];
+                if !z.is_finite() {
+                    return f32::NAN;
+                }
+                let ray = cam.ray_cam(x as f64 + 0.5, y as f64 + 0.5) * f64::from(z);
+                (centre + r_t * ray).z as f32
+            })
+            .collect()
+    }
+
     /// Draws one road-frame triangle with a flat colour, keeping the nearest surface per pixel.
     pub fn draw(&mut self, cam: &SynthCamera, tri: &Tri, colour: Rgb, id: u32) {
         let v = [

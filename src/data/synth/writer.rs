@@ -6,6 +6,7 @@
 //! DIR/calib/virtuallidar_to_camera/{id}.json {"rotation": 3×3, "translation": 3×1}, p_cam = R·p + t
 //! DIR/label/camera/{id}.json                 [DairLabel, …]
 //! DIR/label/virtuallidar/{id}.json           the same boxes (there is no point cloud to refit to)
+//! DIR/height/{id}.png                        surface height above the road per pixel (16-bit, mm)
 //! DIR/data_info.json                         one entry of relative paths per frame
 //! DIR/single-infrastructure-split-data.json  {"train": [ids], "val": [ids], "test": []}
 //! ```
@@ -21,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::SynthScene;
 use super::labels::DairLabel;
+use crate::data::height_map::{HeightMap, height_map_path};
 
 /// `calib/camera_intrinsic/{id}.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,6 +108,7 @@ pub fn create_layout(root: &Path) -> Result<()> {
         "calib/virtuallidar_to_camera",
         "label/camera",
         "label/virtuallidar",
+        "height",
     ] {
         fs::create_dir_all(root.join(d))
             .with_context(|| format!("creating {}", root.join(d).display()))?;
@@ -118,7 +121,7 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Writes one scene's image, calibration and labels under `root` (created by [`create_layout`]).
+/// Writes one scene's image, calibration, labels and height map under `root` (created by [`create_layout`]).
 pub fn write_scene(
     root: &Path,
     id: &str,
@@ -150,6 +153,12 @@ pub fn write_scene(
     let labels = label_json(scene);
     write_json(&root.join(&entry.label_camera_path), &labels)?;
     write_json(&root.join(&entry.label_virtuallidar_path), &labels)?;
+    let heights = scene.buffers.surface_heights(&scene.camera);
+    let (w, h) = scene.image.dimensions();
+    let path = height_map_path(root, id);
+    HeightMap::from_metres(w, h, &heights)
+        .write_png(&path)
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(entry)
 }
 
