@@ -80,7 +80,7 @@ pub struct TrainArgs {
     /// Supervise the height distribution with each frame's `height/{id}.png` (the surface
     /// height per pixel `bevheight synth` writes): binary cross-entropy against the bin of
     /// each feature cell's lowest surface, times this weight (BEVHeight++'s `get_height_loss`
-    /// uses 3). Augmented draws (`--augment`) go without it.
+    /// uses 3). With `--augment` the height map is warped with the image.
     #[arg(long, value_name = "WEIGHT")]
     pub height_loss: Option<f32>,
     /// No progress bar.

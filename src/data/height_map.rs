@@ -53,6 +53,32 @@ impl HeightMap {
         (v != NO_SURFACE).then(|| f32::from(v) / 1000.0)
     }
 
+    /// The map resampled to `width × height` by nearest neighbour: output pixel `(x, y)` takes
+    /// the value at `source(x, y)` (integer coordinates are pixel centres), none outside.
+    pub fn resampled(
+        &self,
+        width: u32,
+        height: u32,
+        source: impl Fn(u32, u32) -> (f64, f64),
+    ) -> Self {
+        let mut mm = Vec::with_capacity((width * height) as usize);
+        for y in 0..height {
+            for x in 0..width {
+                let (xs, ys) = source(x, y);
+                let v = if xs.is_finite() && ys.is_finite() {
+                    let (xi, yi) = (xs.round() as i64, ys.round() as i64);
+                    self.at(xi, yi).map_or(NO_SURFACE, |_| {
+                        self.mm[yi as usize * self.width as usize + xi as usize]
+                    })
+                } else {
+                    NO_SURFACE
+                };
+                mm.push(v);
+            }
+        }
+        Self { width, height, mm }
+    }
+
     /// Writes the map as a 16-bit grey PNG.
     ///
     /// # Errors
@@ -112,6 +138,13 @@ mod tests {
         assert_eq!(back.at(2, 0), None);
         assert_eq!(back.at(3, 0), None);
         assert_eq!(back.at(0, -1), None);
+    }
+
+    #[test]
+    fn resampling_takes_the_nearest_pixel_and_nothing_outside() {
+        let map = HeightMap::from_metres(3, 1, &[0.1, 0.2, 0.3]);
+        let shifted = map.resampled(3, 1, |x, _| (f64::from(x) + 0.6, 0.0));
+        assert_eq!(shifted.mm, vec![200, 300, NO_SURFACE]);
     }
 
     #[test]

@@ -120,6 +120,73 @@ pub struct OfficialAugmentation {
     pub pitch_deg: f64,
 }
 
+/// `K` with its upper-left 2×2 block (the focal lengths and skew) scaled by `ratio`.
+fn scaled_focal(intr: &Intrinsics, ratio: f64) -> Matrix3<f64> {
+    let mut k = intr.k;
+    for r in 0..2 {
+        for c in 0..2 {
+            k[(r, c)] *= ratio;
+        }
+    }
+    k
+}
+
+/// Where each pixel of [`official_augmentation`]'s image comes from in the original image
+/// (integer coordinates are pixel centres): the scale about the principal point, the roll about
+/// its integer position and the integer pitch shift. Shared by the image and anything that must
+/// follow it pixel for pixel (a height map).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AugmentationWarp {
+    centre_x: f64,
+    centre_y: f64,
+    shift_y: f64,
+    sin: f64,
+    cos: f64,
+    offset_x: f64,
+    offset_y: f64,
+    ratio: f64,
+}
+
+impl AugmentationWarp {
+    /// The warp of `aug` for a camera of intrinsics `intr` (before the augmentation).
+    pub fn new(intr: &Intrinsics, aug: &OfficialAugmentation) -> Self {
+        let (roll, pitch) = (aug.roll_deg.to_radians(), aug.pitch_deg.to_radians());
+        let k = scaled_focal(intr, aug.ratio);
+        let (cx, cy) = (intr.cx(), intr.cy());
+        let m = k * rx_cam(pitch) * k.try_inverse().unwrap_or_else(Matrix3::identity);
+        let q = m * Vector3::new(cx, cy, 1.0);
+        // Step 2: scale about the integer principal point (paste or crop at int offsets).
+        let offset = |c: f64| {
+            let o = (c * (1.0 - aug.ratio).abs()).trunc();
+            if aug.ratio <= 1.0 { o } else { -o }
+        };
+        let (sin, cos) = roll.sin_cos();
+        Self {
+            centre_x: cx.trunc(),
+            centre_y: cy.trunc(),
+            shift_y: (q.y / q.z - cy).trunc(),
+            sin,
+            cos,
+            offset_x: offset(cx),
+            offset_y: offset(cy),
+            ratio: aug.ratio,
+        }
+    }
+
+    /// The original-image position of augmented pixel `(x, y)`. Step 3 is PIL
+    /// `rotate(−roll, center, translate=(0, shift))`, which maps output → input by
+    /// in = Rot(roll)·(out − centre − translate) + centre, Rot = [[cos, sin], [−sin, cos]].
+    pub fn source(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = (x - self.centre_x, y - self.centre_y - self.shift_y);
+        let x1 = self.cos * dx + self.sin * dy + self.centre_x;
+        let y1 = -self.sin * dx + self.cos * dy + self.centre_y;
+        (
+            (x1 - self.offset_x) / self.ratio,
+            (y1 - self.offset_y) / self.ratio,
+        )
+    }
+}
+
 /// The official `sample_intrin_extrin_augmentation` + `img_intrin_extrin_transform`
 /// approximation: focal lengths scaled by `ratio` about the principal point, the image
 /// rotated by the roll about the integer principal point and shifted vertically by the
@@ -132,37 +199,18 @@ pub fn official_augmentation(
     aug: &OfficialAugmentation,
 ) -> (RgbImage, Intrinsics, Extrinsics) {
     let (roll, pitch) = (aug.roll_deg.to_radians(), aug.pitch_deg.to_radians());
-    let mut k = intr.k;
-    for r in 0..2 {
-        for c in 0..2 {
-            k[(r, c)] *= aug.ratio;
-        }
-    }
+    let k = scaled_focal(intr, aug.ratio);
     let new_intr = Intrinsics { k, ..intr.clone() };
     let r_delta = rx_cam(pitch) * rz_cam(roll);
     let new_extr = Extrinsics::from_rotation_translation(
         &(extr.rotation() * r_delta.transpose()),
         &extr.camera_centre(),
     );
-    let (cx, cy) = (intr.cx(), intr.cy());
-    let m = k * rx_cam(pitch) * k.try_inverse().unwrap_or_else(Matrix3::identity);
-    let q = m * Vector3::new(cx, cy, 1.0);
-    let transform_pitch = (q.y / q.z - cy).trunc();
-    // Step 2: scale about the integer principal point (paste or crop at int offsets).
-    let offset = |c: f64| {
-        let o = (c * (1.0 - aug.ratio).abs()).trunc();
-        if aug.ratio <= 1.0 { o } else { -o }
-    };
-    let (ox, oy) = (offset(cx), offset(cy));
-    // Step 3: PIL rotate(−roll, center, translate=(0, shift)) maps output → input by
-    // in = Rot(roll)·(out − centre − translate) + centre, Rot = [[cos, sin], [−sin, cos]].
-    let (centre_x, centre_y) = (cx.trunc(), cy.trunc());
-    let (s, c) = roll.sin_cos();
+    let warp = AugmentationWarp::new(intr, aug);
     let mut out = RgbImage::new(img.width(), img.height());
     for (x, y, pixel) in out.enumerate_pixels_mut() {
-        let (dx, dy) = (x as f64 - centre_x, y as f64 - centre_y - transform_pitch);
-        let (x1, y1) = (c * dx + s * dy + centre_x, -s * dx + c * dy + centre_y);
-        *pixel = sample_bilinear(img, (x1 - ox) / aug.ratio, (y1 - oy) / aug.ratio);
+        let (xs, ys) = warp.source(f64::from(x), f64::from(y));
+        *pixel = sample_bilinear(img, xs, ys);
     }
     (out, new_intr, new_extr)
 }

@@ -26,7 +26,7 @@ use crate::calib::formats::dair::{frame_calib_paths as calib_paths, load_pair};
 use crate::data::height_map::{HeightMap, height_map_path};
 use crate::eval::dair::{nuscenes_class_of_dair, read_dair_labels};
 use crate::geometry::Geometry;
-use crate::geometry::perturb::{OfficialAugmentation, official_augmentation};
+use crate::geometry::perturb::{AugmentationWarp, OfficialAugmentation, official_augmentation};
 use crate::model::{ModelConfig, PoolIndex};
 
 /// Which frames of the folder to use.
@@ -56,12 +56,23 @@ pub struct Sample {
     pub targets: Vec<TaskTargets>,
     /// Ground-truth boxes of trained classes (before range filtering).
     pub boxes: Vec<GtBox>,
-    /// The decoded image and its calibration, kept when training augments (see [`augment`]).
-    pub raw: Option<Arc<(RgbImage, Calibration)>>,
+    /// The decoded frame, kept when training augments (see [`augment`]).
+    pub raw: Option<Arc<RawFrame>>,
     /// Height-bin label per image-feature cell (see [`height_labels`]), read from
-    /// `height/{id}.png` when the height loss is on; `None` otherwise and for augmented draws
-    /// (their warped image has no warped height map yet).
+    /// `height/{id}.png` when the height loss is on (augmented draws warp the map with the
+    /// image); `None` otherwise.
     pub height_labels: Option<Vec<i32>>,
+}
+
+/// A frame as read from disk, before preprocessing: what [`augment`] warps.
+#[derive(Debug, Clone)]
+pub struct RawFrame {
+    /// The decoded image.
+    pub image: RgbImage,
+    /// Its calibration.
+    pub calib: Calibration,
+    /// Its height map, read when the height loss is on.
+    pub heights: Option<HeightMap>,
 }
 
 const SPLIT_FILE: &str = "single-infrastructure-split-data.json";
@@ -204,7 +215,11 @@ fn load(
         message,
     })?;
     if keep_raw {
-        sample.raw = Some(Arc::new((img, calib)));
+        sample.raw = Some(Arc::new(RawFrame {
+            image: img,
+            calib,
+            heights,
+        }));
     }
     Ok(sample)
 }
@@ -351,9 +366,15 @@ pub fn augment(
         .raw
         .as_ref()
         .ok_or_else(|| data_err("augmentation needs the raw image: load with keep_raw".into()))?;
-    let (img, calib) = (&raw.0, &raw.1);
+    let (img, calib) = (&raw.image, &raw.calib);
     let (image, intrinsics, extrinsics) =
         official_augmentation(img, &calib.intrinsics, &calib.extrinsics, aug);
+    let heights = raw.heights.as_ref().map(|map| {
+        let warp = AugmentationWarp::new(&calib.intrinsics, aug);
+        map.resampled(map.width, map.height, |x, y| {
+            warp.source(f64::from(x), f64::from(y))
+        })
+    });
     let calib = Calibration {
         intrinsics,
         extrinsics,
@@ -364,7 +385,7 @@ pub fn augment(
         &calib,
         sample.boxes.clone(),
         sample.targets.clone(),
-        None,
+        heights.as_ref(),
         cfg,
         device,
     )

@@ -368,8 +368,9 @@ fn frozen_parts_keep_their_weights_bit_identical() {
 /// or a depth-only preset is refused with the reason.
 #[test]
 fn height_loss_learns_the_rendered_heights() {
+    use bevheight::geometry::perturb::OfficialAugmentation;
     use bevheight::train::TargetConfig;
-    use bevheight::train::dataset::load_sample;
+    use bevheight::train::dataset::{augment, load_sample, load_sample_keep_raw};
     use bevheight::train::height_labels::NO_LABEL;
     let dir = tempfile::tempdir().expect("tempdir");
     synth(dir.path(), 5, 11);
@@ -391,6 +392,25 @@ fn height_loss_learns_the_rendered_heights() {
             .iter()
             .all(|&l| l == NO_LABEL || (0..32).contains(&l))
     );
+    // The augmentation warps the height map with the image: an identity draw keeps the labels,
+    // a rolled and zoomed one moves them but keeps the road at the bottom.
+    let raw = load_sample_keep_raw(dir.path(), "000000", &cfg, &tcfg, &device).expect("raw");
+    let same = OfficialAugmentation {
+        ratio: 1.0,
+        roll_deg: 0.0,
+        pitch_deg: 0.0,
+    };
+    let kept = augment(&raw, &same, &cfg, &device).expect("identity draw");
+    assert_eq!(kept.height_labels.as_ref(), Some(&labels));
+    let rolled = OfficialAugmentation {
+        ratio: 1.2,
+        roll_deg: 3.0,
+        pitch_deg: 0.5,
+    };
+    let moved = augment(&raw, &rolled, &cfg, &device).expect("draw");
+    let moved = moved.height_labels.expect("augmented labels");
+    assert_ne!(moved, labels);
+    assert!(moved[(fh - 1) * fw..].iter().filter(|&&l| l == 0).count() > fw / 2);
 
     // 12 steps of batch 5. Measured once: height loss 4.45, 4.23, 3.87 … 0.97, 0.87, 0.80.
     let mut opts = options(12, 5);
