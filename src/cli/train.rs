@@ -83,6 +83,11 @@ pub struct TrainArgs {
     /// uses 3). With `--augment` the height map is warped with the image.
     #[arg(long, value_name = "WEIGHT")]
     pub height_loss: Option<f32>,
+    /// What `--height-loss` trains each feature cell towards: `lowest` (the official one-hot
+    /// bin of the patch's lowest surface, mostly the road) or `mix` (the patch's share of
+    /// pixels per bin, objects included).
+    #[arg(long, value_enum, default_value_t)]
+    pub height_rule: crate::train::height_labels::HeightRule,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -141,6 +146,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         code_weights,
         stream: args.stream,
         height_loss: args.height_loss,
+        height_rule: args.height_rule,
         ..TrainOptions::default()
     };
     let report = train(&cfg, &args.data, &opts)?;

@@ -18,7 +18,7 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, Normal};
 
 use super::TrainError;
-use super::height_labels::height_labels;
+use super::height_labels::{HeightRule, HeightTargets, height_targets};
 use super::preprocess::preprocess;
 use super::targets::{GtBox, TargetConfig, TaskTargets, build_targets};
 use crate::calib::Calibration;
@@ -58,10 +58,10 @@ pub struct Sample {
     pub boxes: Vec<GtBox>,
     /// The decoded frame, kept when training augments (see [`augment`]).
     pub raw: Option<Arc<RawFrame>>,
-    /// Height-bin label per image-feature cell (see [`height_labels`]), read from
+    /// Height-bin targets per image-feature cell (see [`height_targets`]), read from
     /// `height/{id}.png` when the height loss is on (augmented draws warp the map with the
     /// image); `None` otherwise.
-    pub height_labels: Option<Vec<i32>>,
+    pub height_targets: Option<HeightTargets>,
 }
 
 /// A frame as read from disk, before preprocessing: what [`augment`] warps.
@@ -73,6 +73,8 @@ pub struct RawFrame {
     pub calib: Calibration,
     /// Its height map, read when the height loss is on.
     pub heights: Option<HeightMap>,
+    /// The rule its height targets follow.
+    pub height_rule: HeightRule,
 }
 
 const SPLIT_FILE: &str = "single-infrastructure-split-data.json";
@@ -206,7 +208,7 @@ fn load(
         &calib,
         boxes,
         task_targets,
-        heights.as_ref(),
+        heights.as_ref().map(|m| (m, targets.height_rule)),
         cfg,
         device,
     )
@@ -219,6 +221,7 @@ fn load(
             image: img,
             calib,
             heights,
+            height_rule: targets.height_rule,
         }));
     }
     Ok(sample)
@@ -290,18 +293,19 @@ fn sample_from(
     calib: &Calibration,
     boxes: Vec<GtBox>,
     targets: Vec<TaskTargets>,
-    heights: Option<&HeightMap>,
+    heights: Option<(&HeightMap, HeightRule)>,
     cfg: &ModelConfig,
     device: &Device,
 ) -> Result<Sample, String> {
     let geo = Geometry::build(calib, &cfg.geometry_config(), 0).map_err(|e| e.to_string())?;
-    let height_labels = heights.map(|map| {
-        height_labels(
+    let height_targets = heights.map(|(map, rule)| {
+        height_targets(
             map,
             &geo.ida,
             cfg.input.downsample_factor,
             &cfg.height_spec().values(),
             cfg.bins.max_m,
+            rule,
         )
     });
     Ok(Sample {
@@ -316,7 +320,7 @@ fn sample_from(
         targets,
         boxes,
         raw: None,
-        height_labels,
+        height_targets,
     })
 }
 
@@ -385,7 +389,7 @@ pub fn augment(
         &calib,
         sample.boxes.clone(),
         sample.targets.clone(),
-        heights.as_ref(),
+        heights.as_ref().map(|m| (m, raw.height_rule)),
         cfg,
         device,
     )

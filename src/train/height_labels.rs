@@ -5,51 +5,124 @@
 //! seen in it; its bin is the label, and a patch with no surface or a lowest height outside the
 //! bins' span has none. The bins here may be non-uniform (α ≠ 1), so the label is the bin whose
 //! value is nearest to the height instead of the official `floor` of a uniform index.
+//! [`HeightRule::Mix`] trains towards each patch's share of pixels per bin instead.
 
 use crate::data::height_map::HeightMap;
 use crate::geometry::ImageTransform;
 
-/// Label of a cell without one.
+/// Label of a cell without one (see [`HeightTargets::labels`]).
 pub const NO_LABEL: i32 = -1;
 
-/// The height-bin label of every feature cell, row-major `fH × fW`; [`NO_LABEL`] where there is
-/// none.
+/// Which height a feature cell is trained towards.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum HeightRule {
+    /// The official rule: a one-hot label at the bin of the patch's lowest surface.
+    #[default]
+    Lowest,
+    /// The share of the patch's pixels in each bin (pixels without a surface or outside the
+    /// bins left out): the distribution that lifts the cell's features to every surface it
+    /// shows, objects included, where the lowest surface is mostly the road.
+    Mix,
+}
+
+/// Height-bin targets of one frame: per bin and feature cell the target probability; every
+/// labelled cell's shares sum to 1, an unlabelled cell's are 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightTargets {
+    /// Number of bins `D`.
+    pub bins: usize,
+    /// Number of feature cells `fH · fW`.
+    pub cells: usize,
+    /// `share[bin · cells + cell]`.
+    pub share: Vec<f32>,
+}
+
+impl HeightTargets {
+    /// True when `cell` has a target.
+    pub fn is_labelled(&self, cell: usize) -> bool {
+        (0..self.bins).any(|b| self.share[b * self.cells + cell] > 0.0)
+    }
+
+    /// Per cell the bin of largest share (the only one under [`HeightRule::Lowest`]),
+    /// [`NO_LABEL`] where there is none.
+    pub fn labels(&self) -> Vec<i32> {
+        (0..self.cells)
+            .map(|cell| {
+                let (best, share) = (0..self.bins)
+                    .map(|b| (b, self.share[b * self.cells + cell]))
+                    .fold((0, 0.0f32), |a, x| if x.1 > a.1 { x } else { a });
+                if share > 0.0 { best as i32 } else { NO_LABEL }
+            })
+            .collect()
+    }
+}
+
+/// The height targets of every feature cell (row-major `fH × fW`) under `rule`.
 ///
 /// * `map`: the frame's height map, at the original image size;
 /// * `ida`: the transform from the original image to the network input;
 /// * `bins`: the height bin values (metres, increasing), `max` their excluded upper bound.
 ///
 /// Each input pixel reads the map at the original pixel its centre comes from.
-pub fn height_labels(
+pub fn height_targets(
     map: &HeightMap,
     ida: &ImageTransform,
     downsample: usize,
     bins: &[f64],
     max: f64,
-) -> Vec<i32> {
+    rule: HeightRule,
+) -> HeightTargets {
     let (w, h) = (ida.input_width as usize, ida.input_height as usize);
     let (fw, fh) = (w / downsample, h / downsample);
-    let mut labels = vec![NO_LABEL; fw * fh];
-    let Some(&lo) = bins.first() else {
-        return labels;
+    let cells = fw * fh;
+    let mut targets = HeightTargets {
+        bins: bins.len(),
+        cells,
+        share: vec![0.0; bins.len() * cells],
     };
-    let mut lowest = vec![f32::INFINITY; fw * fh];
+    let Some(&lo) = bins.first() else {
+        return targets;
+    };
+    let in_range = |height: f32| {
+        let height = f64::from(height);
+        height >= lo && height < max
+    };
+    let mut lowest = vec![f32::INFINITY; cells];
+    let mut counted = vec![0u32; cells];
     for y in 0..fh * downsample {
         for x in 0..fw * downsample {
             let (u, v) = ida.to_original(x as f64 + 0.5, y as f64 + 0.5);
-            if let Some(height) = map.at(u.floor() as i64, v.floor() as i64) {
-                let cell = (y / downsample) * fw + x / downsample;
-                lowest[cell] = lowest[cell].min(height);
+            let Some(height) = map.at(u.floor() as i64, v.floor() as i64) else {
+                continue;
+            };
+            let cell = (y / downsample) * fw + x / downsample;
+            lowest[cell] = lowest[cell].min(height);
+            if rule == HeightRule::Mix && in_range(height) {
+                let bin = nearest_bin(bins, f64::from(height));
+                targets.share[bin * cells + cell] += 1.0;
+                counted[cell] += 1;
             }
         }
     }
-    for (label, &height) in labels.iter_mut().zip(&lowest) {
-        let height = f64::from(height);
-        if height.is_finite() && height >= lo && height < max {
-            *label = nearest_bin(bins, height) as i32;
+    for cell in 0..cells {
+        match rule {
+            HeightRule::Lowest => {
+                if lowest[cell].is_finite() && in_range(lowest[cell]) {
+                    let bin = nearest_bin(bins, f64::from(lowest[cell]));
+                    targets.share[bin * cells + cell] = 1.0;
+                }
+            }
+            HeightRule::Mix => {
+                if counted[cell] > 0 {
+                    let n = counted[cell] as f32;
+                    for b in 0..bins.len() {
+                        targets.share[b * cells + cell] /= n;
+                    }
+                }
+            }
         }
     }
-    labels
+    targets
 }
 
 /// Index of the bin value nearest to `h` (`bins` increasing, not empty).
@@ -121,8 +194,17 @@ mod tests {
         let map = HeightMap::from_metres(w, h, &metres);
         let ida = ImageTransform::identity(w, h);
         let bins = [0.0, 0.5, 1.0, 2.0];
-        let labels = height_labels(&map, &ida, 4, &bins, 4.0);
-        assert_eq!(labels, vec![0, 1, NO_LABEL, 0, NO_LABEL, 2]);
+        let t = height_targets(&map, &ida, 4, &bins, 4.0, HeightRule::Lowest);
+        assert_eq!(t.labels(), vec![0, 1, NO_LABEL, 0, NO_LABEL, 2]);
+        assert!(!t.is_labelled(2) && t.is_labelled(5));
+        // Mix: the roof patch is 3/4 at 1.5 m and 1/4 road; the building patch has no
+        // pixel inside the bins; the step patch is all 1.0 m.
+        let m = height_targets(&map, &ida, 4, &bins, 4.0, HeightRule::Mix);
+        let share = |bin: usize, cell: usize| m.share[bin * 6 + cell];
+        // (1.5 m is as near to 1.0 as to 2.0: the lower bin, 2.)
+        assert_eq!((share(0, 0), share(2, 0)), (0.25, 0.75));
+        assert_eq!(m.labels(), vec![2, 1, NO_LABEL, 2, NO_LABEL, 2]);
+        assert_eq!(share(2, 5), 1.0);
     }
 
     /// A map at twice the input size: the input pixel centres read every other original pixel.
@@ -134,7 +216,7 @@ mod tests {
             .collect();
         let map = HeightMap::from_metres(w, h, &metres);
         let ida = ImageTransform::official_test(w, h, 8, 4);
-        let labels = height_labels(&map, &ida, 4, &[0.0, 1.0], 4.0);
-        assert_eq!(labels, vec![0, 1]);
+        let t = height_targets(&map, &ida, 4, &[0.0, 1.0], 4.0, HeightRule::Lowest);
+        assert_eq!(t.labels(), vec![0, 1]);
     }
 }

@@ -14,6 +14,7 @@
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
+use super::height_labels::HeightTargets;
 use super::targets::{TargetConfig, TaskTargets};
 use crate::model::TaskOutput;
 
@@ -53,32 +54,34 @@ pub fn gaussian_focal_loss_sum(
 }
 
 /// The height loss ([BHP] `get_height_loss`, after BEVDepth's `get_depth_loss`): binary
-/// cross-entropy between the height distribution and the one-hot bin label of each labelled
-/// cell, summed over the bins and averaged over the labelled cells (`prob` clamped to
-/// `[1e-6, 1 − 1e-6]` inside the logs). `labels[b]` holds image `b`'s labels, row-major
-/// `fH × fW`, [`NO_LABEL`](super::height_labels::NO_LABEL) where there is none.
+/// cross-entropy between the height distribution and each labelled cell's target (one-hot
+/// under the official rule), summed over the bins and averaged over the labelled cells (`prob`
+/// clamped to `[1e-6, 1 − 1e-6]` inside the logs). `targets[b]` is image `b`'s; `None`: no
+/// labelled cell.
 ///
 /// # Shapes
 /// - `prob`: softmax over the height bins `[batch, D, fH, fW]` → `[1]`
 ///
 /// # Panics
-/// If a label list does not have `fH · fW` entries or a label is `≥ D`.
-pub fn height_bce(prob: Tensor<4>, labels: &[&[i32]]) -> Tensor<1> {
+/// If a target's bins or cells differ from `prob`'s.
+pub fn height_bce(prob: Tensor<4>, targets: &[Option<&HeightTargets>]) -> Tensor<1> {
     let [b, d, h, w] = prob.dims();
     let device = prob.device();
     let hw = h * w;
     let mut one_hot = vec![0f32; b * d * hw];
     let mut mask = vec![0f32; b * hw];
-    for (img, cells) in labels.iter().enumerate() {
-        assert_eq!(cells.len(), hw, "one height label per feature cell");
-        for (cell, &label) in cells.iter().enumerate() {
-            if label < 0 {
-                continue;
+    for (img, t) in targets.iter().enumerate() {
+        let Some(t) = t else { continue };
+        assert_eq!(
+            (t.bins, t.cells),
+            (d, hw),
+            "height targets of the bins and cells"
+        );
+        one_hot[img * d * hw..(img + 1) * d * hw].copy_from_slice(&t.share);
+        for cell in 0..hw {
+            if t.is_labelled(cell) {
+                mask[img * hw + cell] = 1.0;
             }
-            let label = label as usize;
-            assert!(label < d, "height label {label} of {d} bins");
-            one_hot[(img * d + label) * hw + cell] = 1.0;
-            mask[img * hw + cell] = 1.0;
         }
     }
     let labelled = mask.iter().filter(|&&m| m > 0.0).count();
@@ -236,12 +239,25 @@ mod tests {
         // Two bins, three cells: (0.7, 0.3) labelled 0, (0.2, 0.8) labelled 1, the third
         // unlabelled. Cell losses: −ln 0.7 − ln 0.7 and −ln 0.8 − ln 0.8; mean over 2 cells.
         let prob = t4(vec![0.7, 0.2, 0.5, 0.3, 0.8, 0.5], [1, 2, 1, 3]);
-        let got = height_bce(prob, &[&[0, 1, -1]]).into_scalar::<f32>();
+        let t = HeightTargets {
+            bins: 2,
+            cells: 3,
+            share: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+        };
+        let got = height_bce(prob.clone(), &[Some(&t)]).into_scalar::<f32>();
         let want = (-2.0 * 0.7f32.ln() - 2.0 * 0.8f32.ln()) / 2.0;
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        // A soft target (first cell half and half): −(½ ln 0.7 + ½ ln 0.3) twice.
+        let soft = HeightTargets {
+            share: vec![0.5, 0.0, 0.0, 0.5, 1.0, 0.0],
+            ..t.clone()
+        };
+        let got = height_bce(prob, &[Some(&soft)]).into_scalar::<f32>();
+        let want = (-(0.7f32.ln() + 0.3f32.ln()) - 2.0 * 0.8f32.ln()) / 2.0;
         assert!((got - want).abs() < 1e-6, "{got} vs {want}");
         // No labelled cell: zero, not NaN.
         let prob = t4(vec![0.5; 6], [1, 2, 1, 3]);
-        assert_eq!(height_bce(prob, &[&[-1, -1, -1]]).into_scalar::<f32>(), 0.0);
+        assert_eq!(height_bce(prob, &[None]).into_scalar::<f32>(), 0.0);
     }
 
     #[test]
@@ -271,6 +287,7 @@ mod tests {
             code_weights: super::super::targets::OFFICIAL_CODE_WEIGHTS,
             tasks: vec![vec!["car".into()]],
             height_loss: None,
+            height_rule: crate::train::height_labels::HeightRule::Lowest,
         };
         let zeros = |c: usize| t4(vec![0.0; 2 * c], [1, c, 1, 2]);
         let out = TaskOutput {

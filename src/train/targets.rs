@@ -17,6 +17,7 @@
 //! second), and only the first `max_objs` of them can be targets, as in the official loop.
 
 use super::TrainError;
+use super::height_labels::HeightRule;
 use crate::model::ModelConfig;
 
 /// The official CenterPoint `code_weights` of the 10 regression channels.
@@ -49,6 +50,8 @@ pub struct TargetConfig {
     /// `height/{id}.png`, see [`height_labels`](super::height_labels)); `None`: no height loss,
     /// as the official DAIR-V2X-I recipe (which has no LiDAR heights).
     pub height_loss: Option<f32>,
+    /// Which height each feature cell is trained towards.
+    pub height_rule: HeightRule,
 }
 
 impl TargetConfig {
@@ -106,6 +109,7 @@ impl TargetConfig {
                 .map(|t| t.class_names.clone())
                 .collect(),
             height_loss: None,
+            height_rule: HeightRule::Lowest,
         })
     }
 

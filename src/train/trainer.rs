@@ -29,7 +29,7 @@ use super::clip::clip_global_norm;
 use super::dataset::{
     Sample, Split, augment, augmentation_draw, list_ids, load_sample, load_sample_keep_raw,
 };
-use super::height_labels::NO_LABEL;
+use super::height_labels::HeightRule;
 use super::loss::{center_head_loss, height_bce};
 use super::schedule::LrSchedule;
 use super::targets::TargetConfig;
@@ -86,6 +86,8 @@ pub struct TrainOptions {
     /// Weight of the height loss against `height/{id}.png` (see
     /// [`height_labels`](super::height_labels)); `None`: off (the official DAIR-V2X-I recipe).
     pub height_loss: Option<f32>,
+    /// Which height each feature cell is trained towards by the height loss.
+    pub height_rule: HeightRule,
 }
 
 /// A part of the network that [`train`] can keep fixed: its parameters get no gradient and no
@@ -168,6 +170,7 @@ impl Default for TrainOptions {
             code_weights: None,
             stream: false,
             height_loss: None,
+            height_rule: HeightRule::Lowest,
         }
     }
 }
@@ -266,13 +269,8 @@ fn height_loss(logits: Tensor<4>, batch: &[&Sample], cfg: &ModelConfig, weight: 
         .map(|l| l.len())
         .sum();
     let prob = softmax(logits.narrow(1, offset, cfg.bins.count), 1);
-    let (fh, fw) = cfg.feature_size();
-    let none = vec![NO_LABEL; fh * fw];
-    let labels: Vec<&[i32]> = batch
-        .iter()
-        .map(|s| s.height_labels.as_deref().unwrap_or(&none))
-        .collect();
-    height_bce(prob, &labels).mul_scalar(weight)
+    let targets: Vec<_> = batch.iter().map(|s| s.height_targets.as_ref()).collect();
+    height_bce(prob, &targets).mul_scalar(weight)
 }
 
 /// Forces the lazy initialisation of every float parameter.
@@ -633,6 +631,7 @@ pub fn train(
             ));
         }
         tcfg.height_loss = Some(weight);
+        tcfg.height_rule = opts.height_rule;
     }
     let device = Device::flex().autodiff();
     let mut model = initial_model(cfg, opts, &device)?;

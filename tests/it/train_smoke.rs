@@ -378,10 +378,10 @@ fn height_loss_learns_the_rendered_heights() {
     let mut tcfg = TargetConfig::from_model(&cfg).expect("targets");
     let device = burn::tensor::Device::flex();
     let plain = load_sample(dir.path(), "000000", &cfg, &tcfg, &device).expect("sample");
-    assert_eq!(plain.height_labels, None);
+    assert_eq!(plain.height_targets, None);
     tcfg.height_loss = Some(1.0);
     let s = load_sample(dir.path(), "000000", &cfg, &tcfg, &device).expect("sample");
-    let labels = s.height_labels.expect("labels");
+    let labels = s.height_targets.expect("targets").labels();
     let (fh, fw) = cfg.feature_size();
     assert_eq!(labels.len(), fh * fw);
     // The road (bin 0) fills the bottom row; objects give higher bins elsewhere.
@@ -392,6 +392,13 @@ fn height_loss_learns_the_rendered_heights() {
             .iter()
             .all(|&l| l == NO_LABEL || (0..32).contains(&l))
     );
+    // The mix rule keeps the objects the lowest surface (mostly road) hides.
+    let mut mix_cfg = tcfg.clone();
+    mix_cfg.height_rule = bevheight::train::height_labels::HeightRule::Mix;
+    let mix = load_sample(dir.path(), "000000", &cfg, &mix_cfg, &device).expect("sample");
+    let mix = mix.height_targets.expect("mix targets").labels();
+    let above = |l: &[i32]| l.iter().filter(|&&b| b > 4).count();
+    assert!(above(&mix) > above(&labels), "{} vs {}", above(&mix), above(&labels));
     // The augmentation warps the height map with the image: an identity draw keeps the labels,
     // a rolled and zoomed one moves them but keeps the road at the bottom.
     let raw = load_sample_keep_raw(dir.path(), "000000", &cfg, &tcfg, &device).expect("raw");
@@ -401,14 +408,17 @@ fn height_loss_learns_the_rendered_heights() {
         pitch_deg: 0.0,
     };
     let kept = augment(&raw, &same, &cfg, &device).expect("identity draw");
-    assert_eq!(kept.height_labels.as_ref(), Some(&labels));
+    assert_eq!(
+        kept.height_targets.map(|t| t.labels()),
+        Some(labels.clone())
+    );
     let rolled = OfficialAugmentation {
         ratio: 1.2,
         roll_deg: 3.0,
         pitch_deg: 0.5,
     };
     let moved = augment(&raw, &rolled, &cfg, &device).expect("draw");
-    let moved = moved.height_labels.expect("augmented labels");
+    let moved = moved.height_targets.expect("augmented targets").labels();
     assert_ne!(moved, labels);
     assert!(moved[(fh - 1) * fw..].iter().filter(|&&l| l == 0).count() > fw / 2);
 
@@ -430,6 +440,7 @@ fn height_loss_learns_the_rendered_heights() {
     let plus = ModelConfig::preset("bevheight_plus_synth_tiny").expect("plus preset");
     let mut one = options(1, 5);
     one.height_loss = Some(1.0);
+    one.height_rule = bevheight::train::height_labels::HeightRule::Mix;
     let r = train(&plus, dir.path(), &one).expect("plus with the height loss");
     assert!(r.steps[0].height > 0.0 && r.steps[0].height.is_finite());
 
