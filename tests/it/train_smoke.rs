@@ -398,7 +398,12 @@ fn height_loss_learns_the_rendered_heights() {
     let mix = load_sample(dir.path(), "000000", &cfg, &mix_cfg, &device).expect("sample");
     let mix = mix.height_targets.expect("mix targets").labels();
     let above = |l: &[i32]| l.iter().filter(|&&b| b > 4).count();
-    assert!(above(&mix) > above(&labels), "{} vs {}", above(&mix), above(&labels));
+    assert!(
+        above(&mix) > above(&labels),
+        "{} vs {}",
+        above(&mix),
+        above(&labels)
+    );
     // The augmentation warps the height map with the image: an identity draw keeps the labels,
     // a rolled and zoomed one moves them but keeps the road at the bottom.
     let raw = load_sample_keep_raw(dir.path(), "000000", &cfg, &tcfg, &device).expect("raw");
