@@ -78,8 +78,8 @@ pub struct TrainArgs {
     #[arg(long)]
     pub stream: bool,
     /// Supervise the height distribution with each frame's `height/{id}.png` (the surface
-    /// height per pixel `bevheight synth` writes): binary cross-entropy against the bin of
-    /// each feature cell's lowest surface, times this weight (BEVHeight++'s `get_height_loss`
+    /// height per pixel `bevheight synth` writes): binary cross-entropy against each feature
+    /// cell's target (see `--height-rule`), times this weight (BEVHeight++'s `get_height_loss`
     /// uses 3). With `--augment` the height map is warped with the image.
     #[arg(long, value_name = "WEIGHT")]
     pub height_loss: Option<f32>,

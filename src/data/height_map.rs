@@ -11,7 +11,7 @@ use image::{ImageBuffer, Luma};
 /// The stored value of a pixel that shows no surface.
 pub const NO_SURFACE: u16 = u16::MAX;
 
-/// Heights in metres per pixel, row-major; `None` where there is no surface.
+/// Surface heights of one image, row-major, in millimetres as stored.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeightMap {
     /// Width in pixels.
@@ -46,11 +46,17 @@ impl HeightMap {
 
     /// The height in metres at pixel `(x, y)`, `None` outside the image or without a surface.
     pub fn at(&self, x: i64, y: i64) -> Option<f32> {
+        self.stored(x, y)
+            .filter(|&v| v != NO_SURFACE)
+            .map(|v| f32::from(v) / 1000.0)
+    }
+
+    /// The stored value at pixel `(x, y)`, `None` outside the image.
+    fn stored(&self, x: i64, y: i64) -> Option<u16> {
         if x < 0 || y < 0 || x >= i64::from(self.width) || y >= i64::from(self.height) {
             return None;
         }
-        let v = self.mm[y as usize * self.width as usize + x as usize];
-        (v != NO_SURFACE).then(|| f32::from(v) / 1000.0)
+        Some(self.mm[y as usize * self.width as usize + x as usize])
     }
 
     /// The map resampled to `width × height` by nearest neighbour: output pixel `(x, y)` takes
@@ -65,15 +71,9 @@ impl HeightMap {
         for y in 0..height {
             for x in 0..width {
                 let (xs, ys) = source(x, y);
-                let v = if xs.is_finite() && ys.is_finite() {
-                    let (xi, yi) = (xs.round() as i64, ys.round() as i64);
-                    self.at(xi, yi).map_or(NO_SURFACE, |_| {
-                        self.mm[yi as usize * self.width as usize + xi as usize]
-                    })
-                } else {
-                    NO_SURFACE
-                };
-                mm.push(v);
+                let inside = xs.is_finite() && ys.is_finite();
+                let v = inside.then(|| self.stored(xs.round() as i64, ys.round() as i64));
+                mm.push(v.flatten().unwrap_or(NO_SURFACE));
             }
         }
         Self { width, height, mm }
