@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod average;
 pub mod bench;
 pub mod bench_bag;
 pub mod bench_ros;
@@ -55,6 +56,8 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Import an official PyTorch checkpoint into a `.bpk` model package.
     Import(import::ImportArgs),
+    /// Average several trained copies of one preset into one `.bpk` package.
+    Average(average::AverageArgs),
     /// Compare the network with an official golden (tensor table; exit 1 on failure).
     Parity(parity::ParityArgs),
     /// Model presets.
@@ -94,6 +97,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Convert(cmd) => convert::run(cmd),
         Command::Train(args) => train::run(&args),
         Command::Import(args) => import::run(&args),
+        Command::Average(args) => average::run(&args),
         Command::Preset(cmd) => preset::run(&cmd),
         Command::Parity(args) => parity::run(&args),
         Command::Bench(cmd) => bench::run(cmd),

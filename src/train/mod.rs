@@ -13,6 +13,7 @@
 
 #![deny(missing_docs)]
 
+pub mod average;
 pub mod checkpoint;
 pub mod clip;
 pub mod dataset;

@@ -375,3 +375,122 @@ fn preset_from_official_rebuilds_the_golden_preset() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("missing key"), "{err}");
 }
+
+/// Every float tensor of a network, by name, as f32 values.
+fn named_tensors(detector: &Detector) -> Vec<(String, Vec<f32>)> {
+    use burn::store::ModuleSnapshot;
+    detector
+        .model()
+        .collect(None, None, false)
+        .into_iter()
+        .filter(|t| t.dtype == burn::tensor::DType::F32)
+        .map(|t| {
+            let bytes = t.to_bytes().unwrap();
+            let values = bytes
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+                .collect();
+            (t.name.clone(), values)
+        })
+        .collect()
+}
+
+#[test]
+fn average_command_writes_the_mean_package_and_refuses_mixed_presets() {
+    let device = Device::flex();
+    let dir = tempfile::tempdir().unwrap();
+    let trained = dir.path().join("golden.bpk");
+    Detector::load(
+        "bevheight_golden_small",
+        Some(&golden("bevheight.ckpt")),
+        &device,
+    )
+    .unwrap()
+    .save_package(&trained, "bevheight.ckpt")
+    .unwrap();
+    let random = dir.path().join("random.bpk");
+    Detector::load("bevheight_golden_small", None, &device)
+        .unwrap()
+        .save_package(&random, "random")
+        .unwrap();
+    let run = |args: &[&str]| {
+        let o = bin().args(args).output().unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let path = |p: &Path| p.to_str().unwrap().to_string();
+
+    // The mean of the trained and the random network, tensor by tensor.
+    let mean = dir.path().join("mean.bpk");
+    let (code, stderr) = run(&[
+        "average",
+        &path(&trained),
+        &path(&random),
+        "-o",
+        &path(&mean),
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let a = named_tensors(&Detector::load_package(&trained, &device).unwrap());
+    let b = named_tensors(&Detector::load_package(&random, &device).unwrap());
+    let m = named_tensors(&Detector::load_package(&mean, &device).unwrap());
+    assert!(
+        a.len() > 100 && a.len() == m.len(),
+        "{} {}",
+        a.len(),
+        m.len()
+    );
+    let mut differing = 0;
+    for (((name, x), (_, y)), (mname, z)) in a.iter().zip(&b).zip(&m) {
+        assert_eq!(name, mname);
+        for ((x, y), z) in x.iter().zip(y).zip(z) {
+            assert_eq!(*z, ((f64::from(*x) + f64::from(*y)) / 2.0) as f32, "{name}");
+            differing += usize::from(x != y);
+        }
+    }
+    assert!(differing > 10_000, "the two inputs differ: {differing}");
+
+    // Copies of one network average to it: the same boxes.
+    let same = dir.path().join("same.bpk");
+    let (code, stderr) = run(&[
+        "average",
+        &path(&trained),
+        &path(&trained),
+        "-o",
+        &path(&same),
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(
+        detect_golden(&Detector::load_package(&same, &device).unwrap()).boxes,
+        detect_golden(&Detector::load_package(&trained, &device).unwrap()).boxes
+    );
+
+    // Another preset is refused by name, and nothing is written.
+    let mut other = ModelConfig::golden_small();
+    other.decode.score_threshold = 0.3;
+    let other_pkg = dir.path().join("other.bpk");
+    Detector::new(
+        other.clone(),
+        bevheight::model::BevHeight::new(&other, &device),
+        device.clone(),
+    )
+    .save_package(&other_pkg, "other")
+    .unwrap();
+    let refused = dir.path().join("refused.bpk");
+    let (code, stderr) = run(&[
+        "average",
+        &path(&trained),
+        &path(&other_pkg),
+        "-o",
+        &path(&refused),
+    ]);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(
+        stderr.contains("other.bpk") && stderr.contains("another preset"),
+        "{stderr}"
+    );
+    assert!(!refused.exists());
+    let (code, stderr) = run(&["average", &path(&trained), "-o", &path(&refused)]);
+    assert_eq!(code, Some(2), "one input is a usage error: {stderr}");
+}
