@@ -4,8 +4,9 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-16 at 352x640 (`bevheight_synth_tiny_640`, the same
-# weights at twice the resolution, about 5.5 h), see models/README.md.
+# (about 4.5 h of one core), stages 8-23 at 352x640 (`bevheight_synth_tiny_640`, the same
+# weights at twice the resolution, about 5.5 h to stage 16; stages 17-23 on two lines, about
+# 20 min per epoch each, two at a time), see models/README.md.
 #
 #   scripts/train_embedded.sh [WORK_DIR]
 set -eu
@@ -66,7 +67,26 @@ fine_tune 2040 2400 0.01 "$WORK/stage14/checkpoints/epoch-0001/model.bpk" \
   1 476 1e-4 20 14 "$WORK/stage15"
 fine_tune 2041 2400 0.01 "$WORK/stage15/checkpoints/epoch-0001/model.bpk" \
   1 476 1e-4 20 15 "$WORK/stage16"
-# Shipped: stage 16 epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
-# stage 7-18 epochs, see models/README.md.
-$BIN import "$WORK/stage16/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
-echo "packages: $WORK/bevheight_synth_tiny_640.bpk (shipped), $WORK/bevdepth_synth_tiny-stage1.bpk"
+# Stages 17-23: two lines from stage 18 on, on fresh scenes each. Line a at lr 1e-4 (stage 19
+# from 18, 20 from 19, ...), line c at lr 3e-4 with a 30-step warm-up from stage 20 on (19b
+# from 18 at 1e-4, 20c from 19b, 21c from 20c, ...).
+fine_tune 2042 2400 0.01 "$WORK/stage16/checkpoints/epoch-0001/model.bpk" \
+  1 476 1e-4 20 16 "$WORK/stage17"
+fine_tune 2043 2400 0.01 "$WORK/stage17/checkpoints/epoch-0001/model.bpk" \
+  1 476 1e-4 20 17 "$WORK/stage18"
+fine_tune 2044 2400 0.01 "$WORK/stage18/checkpoints/epoch-0001/model.bpk" \
+  1 476 1e-4 20 18 "$WORK/stage19"
+fine_tune 2045 2400 0.01 "$WORK/stage18/checkpoints/epoch-0001/model.bpk" \
+  1 476 1e-4 20 19 "$WORK/stage19b"
+prev_a=stage19 prev_c=stage19b
+for stage in 20 21 22 23; do
+  seed_a=$((2046 + 2 * (stage - 20)))
+  fine_tune $seed_a 2400 0.01 "$WORK/$prev_a/checkpoints/epoch-0001/model.bpk" \
+    1 476 1e-4 20 $((stage * 10)) "$WORK/stage$stage"
+  fine_tune $((seed_a + 1)) 2400 0.01 "$WORK/$prev_c/checkpoints/epoch-0001/model.bpk" \
+    1 476 3e-4 30 $((stage * 10 + 1)) "$WORK/stage${stage}c"
+  prev_a=stage$stage prev_c=stage${stage}c
+done
+# Shipped: stage 23c epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-23 epochs and the averages tried (`bevheight average`), see models/README.md.
+$BIN import "$WORK/stage23c/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
