@@ -40,12 +40,7 @@ fn load_trained(path: &Path, device: &Device) -> Result<(BevHeight, ModelConfig)
 /// # Errors
 /// When an input cannot be read, the inputs record different presets, or writing fails.
 pub fn run(args: &AverageArgs) -> Result<ExitCode> {
-    if args.out.extension().and_then(|e| e.to_str()) != Some("bpk") {
-        anyhow::bail!(
-            "-o {}: the package must end in .bpk (burn's burnpack format)",
-            args.out.display()
-        );
-    }
+    super::import::ensure_package_path(&args.out)?;
     let device = Device::flex();
     let mut models = Vec::with_capacity(args.inputs.len());
     let mut preset: Option<ModelConfig> = None;

@@ -3,7 +3,7 @@
 //! `bevheight train` checkpoint folder (`OUT/checkpoints/epoch-NNNN`) is exported the same
 //! way, with the preset it records.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -26,17 +26,26 @@ pub struct ImportArgs {
     pub out: PathBuf,
 }
 
+/// Refuses an output path that is not a `.bpk` package (`-o` of `import` and `average`).
+///
+/// # Errors
+/// When `out` does not end in `.bpk`.
+pub fn ensure_package_path(out: &Path) -> Result<()> {
+    if out.extension().and_then(|e| e.to_str()) != Some("bpk") {
+        anyhow::bail!(
+            "-o {}: the package must end in .bpk (burn's burnpack format)",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
 /// Runs the job.
 ///
 /// # Errors
 /// When the checkpoint does not fit the preset (every bad key is listed) or writing fails.
 pub fn run(args: &ImportArgs) -> Result<ExitCode> {
-    if args.out.extension().and_then(|e| e.to_str()) != Some("bpk") {
-        anyhow::bail!(
-            "-o {}: the package must end in .bpk (burn's burnpack format)",
-            args.out.display()
-        );
-    }
+    ensure_package_path(&args.out)?;
     let device = burn::tensor::Device::flex();
     let start = Instant::now();
     let detector = if args.checkpoint.is_dir() {

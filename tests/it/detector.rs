@@ -493,4 +493,15 @@ fn average_command_writes_the_mean_package_and_refuses_mixed_presets() {
     assert!(!refused.exists());
     let (code, stderr) = run(&["average", &path(&trained), "-o", &path(&refused)]);
     assert_eq!(code, Some(2), "one input is a usage error: {stderr}");
+    let not_a_package = dir.path().join("mean.safetensors");
+    let (code, stderr) = run(&[
+        "average",
+        &path(&trained),
+        &path(&trained),
+        "-o",
+        &path(&not_a_package),
+    ]);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("must end in .bpk"), "{stderr}");
+    assert!(!not_a_package.exists());
 }
