@@ -43,21 +43,19 @@ pub fn run(args: &AverageArgs) -> Result<ExitCode> {
     super::import::ensure_package_path(&args.out)?;
     let device = Device::flex();
     let mut models = Vec::with_capacity(args.inputs.len());
-    let mut preset: Option<ModelConfig> = None;
+    let mut config = None;
     for path in &args.inputs {
-        let (model, config) = load_trained(path, &device)?;
-        match &preset {
-            None => preset = Some(config),
-            Some(first) => anyhow::ensure!(
-                *first == config,
-                "{}: records another preset than {}; only copies of one preset can be averaged",
-                path.display(),
-                args.inputs[0].display()
-            ),
-        }
+        let (model, recorded) = load_trained(path, &device)?;
+        let first = config.get_or_insert_with(|| recorded.clone());
+        anyhow::ensure!(
+            *first == recorded,
+            "{}: records another preset than {}; only copies of one preset can be averaged",
+            path.display(),
+            args.inputs[0].display()
+        );
         models.push(model);
     }
-    let config = preset.context("no inputs")?;
+    let config = config.context("no inputs to average")?;
     let mean = crate::train::average::average(&models)?;
     let names: Vec<String> = args
         .inputs

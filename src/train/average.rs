@@ -1,11 +1,10 @@
 //! Weight averaging: the element-wise mean of several trained copies of one network.
 //!
 //! The stages of the shipped line each end on a cosine schedule's floor, from the previous
-//! stage's weights. Averaging such end points (stochastic weight averaging over learning-rate
-//! cycles, Izmailov et al. 2018) lands nearer the middle of the basin they all lie in than any
-//! one of them. Every float tensor is averaged, batch-norm running statistics included; those
-//! are then the mean of the runs' statistics rather than statistics re-measured under the
-//! averaged weights, which is close for runs from one lineage.
+//! stage's weights; averaging such end points is stochastic weight averaging over learning-rate
+//! cycles (Izmailov et al. 2018). What it gave on them is in `models/README.md`. Every float
+//! tensor is averaged, batch-norm running statistics included: those are the mean of the runs'
+//! statistics, not statistics re-measured under the averaged weights.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::tensor::{Tensor, TensorData};
