@@ -4,7 +4,7 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-23 at 352x640 (`bevheight_synth_tiny_640`, the same
+# (about 4.5 h of one core), stages 8-27 at 352x640 (`bevheight_synth_tiny_640`, the same
 # weights at twice the resolution, about 5.5 h to stage 16; stages 17-23 on two lines, about
 # 20 min per epoch each, two at a time), see models/README.md.
 #
@@ -87,6 +87,13 @@ for stage in 20 21 22 23; do
     1 476 3e-4 30 $((stage * 10 + 1)) "$WORK/stage${stage}c"
   prev_a=stage$stage prev_c=stage${stage}c
 done
-# Shipped: stage 23c epoch 1, the best Car moderate on 300 selection scenes (seed 11) among the
-# stage 7-23 epochs and the averages tried (`bevheight average`), see models/README.md.
-$BIN import "$WORK/stage23c/checkpoints/epoch-0001" -o "$WORK/bevheight_synth_tiny_640.bpk"
+# Stages 25e, 26g, 27j: one cosine over two epochs each (2400, 3600 and 2400 scenes).
+fine_tune 2057 2400 0.01 "$WORK/stage23c/checkpoints/epoch-0001/model.bpk" \
+  2 952 3e-4 30 251 "$WORK/stage25e"
+fine_tune 2061 3600 0.01 "$WORK/stage25e/checkpoints/epoch-0002/model.bpk" \
+  2 1426 3e-4 30 261 "$WORK/stage26g"
+fine_tune 2067 2400 0.01 "$WORK/stage26g/checkpoints/epoch-0002/model.bpk" \
+  2 952 4e-4 30 272 "$WORK/stage27j"
+# Shipped: stage 27j epoch 2, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-27 epochs and the averages tried (`bevheight average`), see models/README.md.
+$BIN import "$WORK/stage27j/checkpoints/epoch-0002" -o "$WORK/bevheight_synth_tiny_640.bpk"
