@@ -4,9 +4,9 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-27 at 352x640 (`bevheight_synth_tiny_640`, the same
+# (about 4.5 h of one core), stages 8-29 at 352x640 (`bevheight_synth_tiny_640`, the same
 # weights at twice the resolution, about 5.5 h to stage 16; stages 17-23 on two lines, about
-# 20 min per epoch each, two at a time), see models/README.md.
+# 20 min per 2400-scene epoch each, two at a time), see models/README.md.
 #
 #   scripts/train_embedded.sh [WORK_DIR]
 set -eu
@@ -94,6 +94,16 @@ fine_tune 2061 3600 0.01 "$WORK/stage25e/checkpoints/epoch-0002/model.bpk" \
   2 1426 3e-4 30 261 "$WORK/stage26g"
 fine_tune 2067 2400 0.01 "$WORK/stage26g/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 272 "$WORK/stage27j"
-# Shipped: stage 27j epoch 2, the best Car moderate on 300 selection scenes (seed 11) among the
-# stage 7-27 epochs and the averages tried (`bevheight average`), see models/README.md.
-$BIN import "$WORK/stage27j/checkpoints/epoch-0002" -o "$WORK/bevheight_synth_tiny_640.bpk"
+# Stages 28 and 29: two sibling runs per stage from the same weights (other scenes, seeds and
+# rates), then their element-wise mean (`bevheight average`); the next stage starts from it.
+fine_tune 2069 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
+  2 952 4e-4 30 281 "$WORK/stage28k"
+fine_tune 2071 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
+  2 952 5e-4 30 282 "$WORK/stage28l"
+$BIN average "$WORK/stage28k/checkpoints/epoch-0002" "$WORK/stage28l/checkpoints/epoch-0002" \
+  -o "$WORK/soup28.bpk"
+fine_tune 2073 3600 0.01 "$WORK/soup28.bpk" 2 1426 5e-4 30 291 "$WORK/stage29m"
+fine_tune 2075 3600 0.01 "$WORK/soup28.bpk" 2 1426 4e-4 30 292 "$WORK/stage29n"
+# Shipped: stage 29m epoch 2, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-29 epochs and the averages tried (`bevheight average`), see models/README.md.
+$BIN import "$WORK/stage29m/checkpoints/epoch-0002" -o "$WORK/bevheight_synth_tiny_640.bpk"
