@@ -94,8 +94,9 @@ fine_tune 2061 3600 0.01 "$WORK/stage25e/checkpoints/epoch-0002/model.bpk" \
   2 1426 3e-4 30 261 "$WORK/stage26g"
 fine_tune 2067 2400 0.01 "$WORK/stage26g/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 272 "$WORK/stage27j"
-# Stages 28 and 29: two sibling runs per stage from the same weights (other scenes, seeds and
-# rates), then their element-wise mean (`bevheight average`); the next stage starts from it.
+# Stages 28-31: two sibling runs per stage from the same weights (other scenes, seeds and
+# rates), then their element-wise mean (`bevheight average`); the next stage starts from the
+# best of the three on the selection scenes.
 fine_tune 2069 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 281 "$WORK/stage28k"
 fine_tune 2071 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
@@ -104,6 +105,16 @@ $BIN average "$WORK/stage28k/checkpoints/epoch-0002" "$WORK/stage28l/checkpoints
   -o "$WORK/soup28.bpk"
 fine_tune 2073 3600 0.01 "$WORK/soup28.bpk" 2 1426 5e-4 30 291 "$WORK/stage29m"
 fine_tune 2075 3600 0.01 "$WORK/soup28.bpk" 2 1426 4e-4 30 292 "$WORK/stage29n"
-# Shipped: stage 29m epoch 2, the best Car moderate on 300 selection scenes (seed 11) among the
-# stage 7-29 epochs and the averages tried (`bevheight average`), see models/README.md.
-$BIN import "$WORK/stage29m/checkpoints/epoch-0002" -o "$WORK/bevheight_synth_tiny_640.bpk"
+fine_tune 2077 3600 0.01 "$WORK/stage29m/checkpoints/epoch-0002/model.bpk" \
+  2 1426 5e-4 30 301 "$WORK/stage30o"
+fine_tune 2079 3600 0.01 "$WORK/stage29m/checkpoints/epoch-0002/model.bpk" \
+  2 1426 6e-4 30 302 "$WORK/stage30p"
+fine_tune 2081 2400 0.01 "$WORK/stage30p/checkpoints/epoch-0002/model.bpk" \
+  2 952 6e-4 30 311 "$WORK/stage31q"
+fine_tune 2083 2400 0.01 "$WORK/stage30p/checkpoints/epoch-0002/model.bpk" \
+  2 952 8e-4 30 312 "$WORK/stage31r"
+# Shipped: soup 31, the mean of stages 31q and 31r epoch 2, the best Car moderate on 300
+# selection scenes (seed 11) among the stage 7-31 epochs and the averages tried, see
+# models/README.md.
+$BIN average "$WORK/stage31q/checkpoints/epoch-0002" "$WORK/stage31r/checkpoints/epoch-0002" \
+  -o "$WORK/bevheight_synth_tiny_640.bpk"
