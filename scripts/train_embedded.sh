@@ -4,7 +4,7 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-29 at 352x640 (`bevheight_synth_tiny_640`, the same
+# (about 4.5 h of one core), stages 8-33 at 352x640 (`bevheight_synth_tiny_640`, the same
 # weights at twice the resolution, about 5.5 h to stage 16; stages 17-23 on two lines, about
 # 20 min per 2400-scene epoch each, two at a time), see models/README.md.
 #
@@ -113,8 +113,19 @@ fine_tune 2081 2400 0.01 "$WORK/stage30p/checkpoints/epoch-0002/model.bpk" \
   2 952 6e-4 30 311 "$WORK/stage31q"
 fine_tune 2083 2400 0.01 "$WORK/stage30p/checkpoints/epoch-0002/model.bpk" \
   2 952 8e-4 30 312 "$WORK/stage31r"
-# Shipped: soup 31, the mean of stages 31q and 31r epoch 2, the best Car moderate on 300
-# selection scenes (seed 11) among the stage 7-31 epochs and the averages tried, see
-# models/README.md.
 $BIN average "$WORK/stage31q/checkpoints/epoch-0002" "$WORK/stage31r/checkpoints/epoch-0002" \
-  -o "$WORK/bevheight_synth_tiny_640.bpk"
+  -o "$WORK/soup31.bpk"
+fine_tune 2085 2400 0.01 "$WORK/soup31.bpk" 2 952 8e-4 30 321 "$WORK/stage32s"
+fine_tune 2087 2400 0.01 "$WORK/soup31.bpk" 2 952 1e-3 30 322 "$WORK/stage32t"
+$BIN average "$WORK/stage32s/checkpoints/epoch-0002" "$WORK/stage32t/checkpoints/epoch-0002" \
+  -o "$WORK/soup32.bpk"
+# Stage 33 starts from the mean of a soup and its children's soup.
+$BIN average "$WORK/soup31.bpk" "$WORK/soup32.bpk" -o "$WORK/mix31-32.bpk"
+fine_tune 2089 2400 0.01 "$WORK/mix31-32.bpk" 2 952 6e-4 30 331 "$WORK/stage33u"
+fine_tune 2091 2400 0.01 "$WORK/mix31-32.bpk" 2 952 1e-3 30 332 "$WORK/stage33v"
+$BIN average "$WORK/stage33u/checkpoints/epoch-0002" "$WORK/stage33v/checkpoints/epoch-0002" \
+  -o "$WORK/soup33.bpk"
+# Shipped: mix 31-33, the mean of mix 31-32 and soup 33, the best Car moderate on 300
+# selection scenes (seed 11) among the stage 7-33 epochs and the averages tried, see
+# models/README.md.
+$BIN average "$WORK/mix31-32.bpk" "$WORK/soup33.bpk" -o "$WORK/bevheight_synth_tiny_640.bpk"
