@@ -94,7 +94,7 @@ fine_tune 2061 3600 0.01 "$WORK/stage25e/checkpoints/epoch-0002/model.bpk" \
   2 1426 3e-4 30 261 "$WORK/stage26g"
 fine_tune 2067 2400 0.01 "$WORK/stage26g/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 272 "$WORK/stage27j"
-# Stages 28-31: two sibling runs per stage from the same weights (other scenes, seeds and
+# Stages 28-33: two sibling runs per stage from the same weights (other scenes, seeds and
 # rates), then their element-wise mean (`bevheight average`); the next stage starts from the
 # best of the three on the selection scenes.
 fine_tune 2069 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
