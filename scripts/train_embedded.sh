@@ -4,7 +4,7 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-33 at 352x640 (`bevheight_synth_tiny_640`, the same
+# (about 4.5 h of one core), stages 8-37 at 352x640 (`bevheight_synth_tiny_640`, the same
 # weights at twice the resolution, about 5.5 h to stage 16; stages 17-23 on two lines, about
 # 20 min per 2400-scene epoch each, two at a time), see models/README.md.
 #
@@ -94,7 +94,7 @@ fine_tune 2061 3600 0.01 "$WORK/stage25e/checkpoints/epoch-0002/model.bpk" \
   2 1426 3e-4 30 261 "$WORK/stage26g"
 fine_tune 2067 2400 0.01 "$WORK/stage26g/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 272 "$WORK/stage27j"
-# Stages 28-33: two sibling runs per stage from the same weights (other scenes, seeds and
+# Stages 28-37: two sibling runs per stage from the same weights (other scenes, seeds and
 # rates), then their element-wise mean (`bevheight average`); the next stage starts from the
 # best of the three on the selection scenes.
 fine_tune 2069 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
@@ -125,7 +125,22 @@ fine_tune 2089 2400 0.01 "$WORK/mix31-32.bpk" 2 952 6e-4 30 331 "$WORK/stage33u"
 fine_tune 2091 2400 0.01 "$WORK/mix31-32.bpk" 2 952 1e-3 30 332 "$WORK/stage33v"
 $BIN average "$WORK/stage33u/checkpoints/epoch-0002" "$WORK/stage33v/checkpoints/epoch-0002" \
   -o "$WORK/soup33.bpk"
-# Shipped: mix 31-33, the mean of mix 31-32 and soup 33, the best Car moderate on 300
-# selection scenes (seed 11) among the stage 7-33 epochs and the averages tried, see
+$BIN average "$WORK/mix31-32.bpk" "$WORK/soup33.bpk" -o "$WORK/mix31-33.bpk"
+fine_tune 2097 2400 0.01 "$WORK/mix31-33.bpk" 2 952 6e-4 30 351 "$WORK/stage35a"
+fine_tune 2099 2400 0.01 "$WORK/mix31-33.bpk" 2 952 8e-4 30 352 "$WORK/stage35b"
+$BIN average "$WORK/stage35a/checkpoints/epoch-0002" "$WORK/stage35b/checkpoints/epoch-0002" \
+  -o "$WORK/soup35.bpk"
+$BIN average "$WORK/mix31-33.bpk" "$WORK/soup35.bpk" -o "$WORK/mix35.bpk"
+fine_tune 2101 2400 0.01 "$WORK/mix35.bpk" 2 952 6e-4 30 361 "$WORK/stage36a"
+fine_tune 2103 2400 0.01 "$WORK/mix35.bpk" 2 952 8e-4 30 362 "$WORK/stage36b"
+$BIN average "$WORK/stage36a/checkpoints/epoch-0002" "$WORK/stage36b/checkpoints/epoch-0002" \
+  -o "$WORK/soup36.bpk"
+$BIN average "$WORK/mix35.bpk" "$WORK/soup36.bpk" -o "$WORK/mix36.bpk"
+# Stage 37 at lower rates (3e-4, 5e-4) than stages 31-36.
+fine_tune 2105 2400 0.01 "$WORK/mix36.bpk" 2 952 3e-4 30 371 "$WORK/stage37c"
+fine_tune 2107 2400 0.01 "$WORK/mix36.bpk" 2 952 5e-4 30 372 "$WORK/stage37d"
+# Shipped: soup 37, the mean of stages 37c and 37d epoch 2, the best Car moderate on 300
+# selection scenes (seed 11) among the stage 7-37 epochs and the averages tried, see
 # models/README.md.
-$BIN average "$WORK/mix31-32.bpk" "$WORK/soup33.bpk" -o "$WORK/bevheight_synth_tiny_640.bpk"
+$BIN average "$WORK/stage37c/checkpoints/epoch-0002" "$WORK/stage37d/checkpoints/epoch-0002" \
+  -o "$WORK/bevheight_synth_tiny_640.bpk"
