@@ -4,7 +4,7 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-37 at 352x640 (`bevheight_synth_tiny_640`, the same
+# (about 4.5 h of one core), stages 8-41 at 352x640 (`bevheight_synth_tiny_640`, the same
 # weights at twice the resolution, about 5.5 h to stage 16; stages 17-23 on two lines, about
 # 20 min per 2400-scene epoch each, two at a time), see models/README.md.
 #
@@ -94,9 +94,10 @@ fine_tune 2061 3600 0.01 "$WORK/stage25e/checkpoints/epoch-0002/model.bpk" \
   2 1426 3e-4 30 261 "$WORK/stage26g"
 fine_tune 2067 2400 0.01 "$WORK/stage26g/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 272 "$WORK/stage27j"
-# Stages 28-37: two sibling runs per stage from the same weights (other scenes, seeds and
+# Stages 28-41: two sibling runs per stage from the same weights (other scenes, seeds and
 # rates), then their element-wise mean (`bevheight average`); the next stage starts from the
-# best of the three on the selection scenes.
+# best of the three on the selection scenes (from stage 33 on, also the mean of that mean
+# and the stage's start).
 fine_tune 2069 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 281 "$WORK/stage28k"
 fine_tune 2071 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
@@ -139,8 +140,24 @@ $BIN average "$WORK/mix35.bpk" "$WORK/soup36.bpk" -o "$WORK/mix36.bpk"
 # Stage 37 at lower rates (3e-4, 5e-4) than stages 31-36.
 fine_tune 2105 2400 0.01 "$WORK/mix36.bpk" 2 952 3e-4 30 371 "$WORK/stage37c"
 fine_tune 2107 2400 0.01 "$WORK/mix36.bpk" 2 952 5e-4 30 372 "$WORK/stage37d"
-# Shipped: soup 37, the mean of stages 37c and 37d epoch 2, the best Car moderate on 300
-# selection scenes (seed 11) among the stage 7-37 epochs and the averages tried, see
-# models/README.md.
 $BIN average "$WORK/stage37c/checkpoints/epoch-0002" "$WORK/stage37d/checkpoints/epoch-0002" \
-  -o "$WORK/bevheight_synth_tiny_640.bpk"
+  -o "$WORK/soup37.bpk"
+# Stages 38-41 at 2e-4-4e-4.
+fine_tune 2109 2400 0.01 "$WORK/soup37.bpk" 2 952 2e-4 30 381 "$WORK/stage38a"
+fine_tune 2111 2400 0.01 "$WORK/soup37.bpk" 2 952 4e-4 30 382 "$WORK/stage38b"
+$BIN average "$WORK/stage38a/checkpoints/epoch-0002" "$WORK/stage38b/checkpoints/epoch-0002" \
+  -o "$WORK/soup38.bpk"
+$BIN average "$WORK/soup37.bpk" "$WORK/soup38.bpk" -o "$WORK/mix38.bpk"
+fine_tune 2113 2400 0.01 "$WORK/mix38.bpk" 2 952 2e-4 30 391 "$WORK/stage39a"
+fine_tune 2115 2400 0.01 "$WORK/mix38.bpk" 2 952 3e-4 30 392 "$WORK/stage39b"
+fine_tune 2117 2400 0.01 "$WORK/stage39b/checkpoints/epoch-0002/model.bpk" \
+  2 952 2e-4 30 401 "$WORK/stage40a"
+fine_tune 2119 2400 0.01 "$WORK/stage39b/checkpoints/epoch-0002/model.bpk" \
+  2 952 3e-4 30 402 "$WORK/stage40b"
+$BIN average "$WORK/stage40a/checkpoints/epoch-0002" "$WORK/stage40b/checkpoints/epoch-0002" \
+  -o "$WORK/soup40.bpk"
+fine_tune 2121 2400 0.01 "$WORK/soup40.bpk" 2 952 2e-4 30 411 "$WORK/stage41a"
+fine_tune 2123 2400 0.01 "$WORK/soup40.bpk" 2 952 3e-4 30 412 "$WORK/stage41b"
+# Shipped: stage 41a epoch 2, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-41 epochs and the averages tried, see models/README.md.
+$BIN import "$WORK/stage41a/checkpoints/epoch-0002" -o "$WORK/bevheight_synth_tiny_640.bpk"
