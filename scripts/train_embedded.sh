@@ -33,6 +33,10 @@ fine_tune() { # data-seed scenes val-fraction init epochs max-steps lr warmup se
     --split train --init "$4" --epochs "$5" --max-steps "$6" --batch-size 5 --lr "$7" \
     --warmup-steps "$8" --seed "$9" --checkpoint-every 1 --out "${10}" --quiet $LOSS_WEIGHTS
 }
+soup() { # out run-a run-b: the element-wise mean of two sibling runs' epoch-2 checkpoints
+  $BIN average "$WORK/$2/checkpoints/epoch-0002" "$WORK/$3/checkpoints/epoch-0002" \
+    -o "$WORK/$1.bpk"
+}
 LOSS_WEIGHTS=
 fine_tune 2027 600 0.05 "$WORK/bevheight_synth_tiny/checkpoints/epoch-0020/model.bpk" \
   8 798 1e-3 50 1 "$WORK/stage2"
@@ -102,8 +106,7 @@ fine_tune 2069 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 281 "$WORK/stage28k"
 fine_tune 2071 2400 0.01 "$WORK/stage27j/checkpoints/epoch-0002/model.bpk" \
   2 952 5e-4 30 282 "$WORK/stage28l"
-$BIN average "$WORK/stage28k/checkpoints/epoch-0002" "$WORK/stage28l/checkpoints/epoch-0002" \
-  -o "$WORK/soup28.bpk"
+soup soup28 stage28k stage28l
 fine_tune 2073 3600 0.01 "$WORK/soup28.bpk" 2 1426 5e-4 30 291 "$WORK/stage29m"
 fine_tune 2075 3600 0.01 "$WORK/soup28.bpk" 2 1426 4e-4 30 292 "$WORK/stage29n"
 fine_tune 2077 3600 0.01 "$WORK/stage29m/checkpoints/epoch-0002/model.bpk" \
@@ -114,39 +117,32 @@ fine_tune 2081 2400 0.01 "$WORK/stage30p/checkpoints/epoch-0002/model.bpk" \
   2 952 6e-4 30 311 "$WORK/stage31q"
 fine_tune 2083 2400 0.01 "$WORK/stage30p/checkpoints/epoch-0002/model.bpk" \
   2 952 8e-4 30 312 "$WORK/stage31r"
-$BIN average "$WORK/stage31q/checkpoints/epoch-0002" "$WORK/stage31r/checkpoints/epoch-0002" \
-  -o "$WORK/soup31.bpk"
+soup soup31 stage31q stage31r
 fine_tune 2085 2400 0.01 "$WORK/soup31.bpk" 2 952 8e-4 30 321 "$WORK/stage32s"
 fine_tune 2087 2400 0.01 "$WORK/soup31.bpk" 2 952 1e-3 30 322 "$WORK/stage32t"
-$BIN average "$WORK/stage32s/checkpoints/epoch-0002" "$WORK/stage32t/checkpoints/epoch-0002" \
-  -o "$WORK/soup32.bpk"
+soup soup32 stage32s stage32t
 # Stage 33 starts from the mean of a soup and its children's soup.
 $BIN average "$WORK/soup31.bpk" "$WORK/soup32.bpk" -o "$WORK/mix31-32.bpk"
 fine_tune 2089 2400 0.01 "$WORK/mix31-32.bpk" 2 952 6e-4 30 331 "$WORK/stage33u"
 fine_tune 2091 2400 0.01 "$WORK/mix31-32.bpk" 2 952 1e-3 30 332 "$WORK/stage33v"
-$BIN average "$WORK/stage33u/checkpoints/epoch-0002" "$WORK/stage33v/checkpoints/epoch-0002" \
-  -o "$WORK/soup33.bpk"
+soup soup33 stage33u stage33v
 $BIN average "$WORK/mix31-32.bpk" "$WORK/soup33.bpk" -o "$WORK/mix31-33.bpk"
 fine_tune 2097 2400 0.01 "$WORK/mix31-33.bpk" 2 952 6e-4 30 351 "$WORK/stage35a"
 fine_tune 2099 2400 0.01 "$WORK/mix31-33.bpk" 2 952 8e-4 30 352 "$WORK/stage35b"
-$BIN average "$WORK/stage35a/checkpoints/epoch-0002" "$WORK/stage35b/checkpoints/epoch-0002" \
-  -o "$WORK/soup35.bpk"
+soup soup35 stage35a stage35b
 $BIN average "$WORK/mix31-33.bpk" "$WORK/soup35.bpk" -o "$WORK/mix35.bpk"
 fine_tune 2101 2400 0.01 "$WORK/mix35.bpk" 2 952 6e-4 30 361 "$WORK/stage36a"
 fine_tune 2103 2400 0.01 "$WORK/mix35.bpk" 2 952 8e-4 30 362 "$WORK/stage36b"
-$BIN average "$WORK/stage36a/checkpoints/epoch-0002" "$WORK/stage36b/checkpoints/epoch-0002" \
-  -o "$WORK/soup36.bpk"
+soup soup36 stage36a stage36b
 $BIN average "$WORK/mix35.bpk" "$WORK/soup36.bpk" -o "$WORK/mix36.bpk"
 # Stage 37 at lower rates (3e-4, 5e-4) than stages 31-36.
 fine_tune 2105 2400 0.01 "$WORK/mix36.bpk" 2 952 3e-4 30 371 "$WORK/stage37c"
 fine_tune 2107 2400 0.01 "$WORK/mix36.bpk" 2 952 5e-4 30 372 "$WORK/stage37d"
-$BIN average "$WORK/stage37c/checkpoints/epoch-0002" "$WORK/stage37d/checkpoints/epoch-0002" \
-  -o "$WORK/soup37.bpk"
+soup soup37 stage37c stage37d
 # Stages 38-41 at 2e-4-4e-4.
 fine_tune 2109 2400 0.01 "$WORK/soup37.bpk" 2 952 2e-4 30 381 "$WORK/stage38a"
 fine_tune 2111 2400 0.01 "$WORK/soup37.bpk" 2 952 4e-4 30 382 "$WORK/stage38b"
-$BIN average "$WORK/stage38a/checkpoints/epoch-0002" "$WORK/stage38b/checkpoints/epoch-0002" \
-  -o "$WORK/soup38.bpk"
+soup soup38 stage38a stage38b
 $BIN average "$WORK/soup37.bpk" "$WORK/soup38.bpk" -o "$WORK/mix38.bpk"
 fine_tune 2113 2400 0.01 "$WORK/mix38.bpk" 2 952 2e-4 30 391 "$WORK/stage39a"
 fine_tune 2115 2400 0.01 "$WORK/mix38.bpk" 2 952 3e-4 30 392 "$WORK/stage39b"
@@ -154,8 +150,7 @@ fine_tune 2117 2400 0.01 "$WORK/stage39b/checkpoints/epoch-0002/model.bpk" \
   2 952 2e-4 30 401 "$WORK/stage40a"
 fine_tune 2119 2400 0.01 "$WORK/stage39b/checkpoints/epoch-0002/model.bpk" \
   2 952 3e-4 30 402 "$WORK/stage40b"
-$BIN average "$WORK/stage40a/checkpoints/epoch-0002" "$WORK/stage40b/checkpoints/epoch-0002" \
-  -o "$WORK/soup40.bpk"
+soup soup40 stage40a stage40b
 fine_tune 2121 2400 0.01 "$WORK/soup40.bpk" 2 952 2e-4 30 411 "$WORK/stage41a"
 fine_tune 2123 2400 0.01 "$WORK/soup40.bpk" 2 952 3e-4 30 412 "$WORK/stage41b"
 # Shipped: stage 41a epoch 2, the best Car moderate on 300 selection scenes (seed 11) among the
