@@ -153,19 +153,15 @@ fine_tune 2119 2400 0.01 "$WORK/stage39b/checkpoints/epoch-0002/model.bpk" \
 soup soup40 stage40a stage40b
 fine_tune 2121 2400 0.01 "$WORK/soup40.bpk" 2 952 2e-4 30 411 "$WORK/stage41a"
 fine_tune 2123 2400 0.01 "$WORK/soup40.bpk" 2 952 3e-4 30 412 "$WORK/stage41b"
-fine_tune 2125 2400 0.01 "$WORK/stage41a/checkpoints/epoch-0002/model.bpk" \
-  2 952 2e-4 30 421 "$WORK/stage42a"
-fine_tune 2127 2400 0.01 "$WORK/stage41a/checkpoints/epoch-0002/model.bpk" \
-  2 952 3e-4 30 422 "$WORK/stage42b"
-fine_tune 2129 2400 0.01 "$WORK/stage42a/checkpoints/epoch-0002/model.bpk" \
-  2 952 2e-4 30 431 "$WORK/stage43a"
-fine_tune 2131 2400 0.01 "$WORK/stage42a/checkpoints/epoch-0002/model.bpk" \
-  2 952 3e-4 30 432 "$WORK/stage43b"
+# Stages 42-43 started from imported packages (`import` of the epoch-2 folder), as they ran.
+$BIN import "$WORK/stage41a/checkpoints/epoch-0002" -o "$WORK/stage41a-e2.bpk"
+fine_tune 2125 2400 0.01 "$WORK/stage41a-e2.bpk" 2 952 2e-4 30 421 "$WORK/stage42a"
+fine_tune 2127 2400 0.01 "$WORK/stage41a-e2.bpk" 2 952 3e-4 30 422 "$WORK/stage42b"
+$BIN import "$WORK/stage42a/checkpoints/epoch-0002" -o "$WORK/stage42a-e2.bpk"
+fine_tune 2129 2400 0.01 "$WORK/stage42a-e2.bpk" 2 952 2e-4 30 431 "$WORK/stage43a"
+fine_tune 2131 2400 0.01 "$WORK/stage42a-e2.bpk" 2 952 3e-4 30 432 "$WORK/stage43b"
 soup soup43 stage43a stage43b
 # Shipped: mix 43, the mean of stage 42a epoch 2 and soup 43, the best Car moderate on 300
 # selection scenes (seed 11) among the stage 7-43 epochs and the averages tried, see
 # models/README.md.
-# (averaged from the imported package, as it ran; a package's header holds per-write
-# parameter ids, so md5 sums of packages differ between writes of the same weights)
-$BIN import "$WORK/stage42a/checkpoints/epoch-0002" -o "$WORK/stage42a-e2.bpk"
 $BIN average "$WORK/stage42a-e2.bpk" "$WORK/soup43.bpk" -o "$WORK/bevheight_synth_tiny_640.bpk"
