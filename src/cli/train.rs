@@ -88,6 +88,11 @@ pub struct TrainArgs {
     /// pixels per bin, objects included).
     #[arg(long, value_enum, default_value_t)]
     pub height_rule: crate::train::height_labels::HeightRule,
+    /// Keep a moving average of the weights with this decay (e.g. 0.998: about the last 500
+    /// steps) and save it with each checkpoint as `epoch-NNNN/ema/`, which `import` and
+    /// `average` read like a checkpoint folder (`--init` takes its `ema/model.bpk`).
+    #[arg(long, value_name = "DECAY")]
+    pub ema: Option<f64>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -147,6 +152,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         stream: args.stream,
         height_loss: args.height_loss,
         height_rule: args.height_rule,
+        ema: args.ema,
         ..TrainOptions::default()
     };
     let report = train(&cfg, &args.data, &opts)?;

@@ -68,10 +68,24 @@ impl ModuleMapper for Replace {
     }
 }
 
-fn gather(model: &BevHeight) -> Vec<(Vec<usize>, Vec<f32>)> {
+/// Every float tensor of `model` (batch-norm running statistics included, brought up to date
+/// first: see [`sync_running_stats`]), in visit order.
+pub(super) fn gather(model: &BevHeight) -> Vec<(Vec<usize>, Vec<f32>)> {
+    sync_running_stats(model);
     let mut g = Gather::default();
     model.visit(&mut g);
     g.tensors
+}
+
+/// Applies every pending batch-norm statistics update of `model`.
+///
+/// burn's `RunningState` keeps the latest update of each thread aside until the next forward
+/// (or a sync) folds it in; visiting, mapping and saving a module read the folded value, one
+/// training step behind. [`Module::valid`] folds them in (on the shared state, so `model`
+/// itself is brought up to date); the next forward then has nothing pending and computes what
+/// it would have.
+pub fn sync_running_stats(model: &BevHeight) {
+    let _synced = model.valid();
 }
 
 /// The element-wise mean of `models` (accumulated in f64, so averaging identical copies gives
@@ -114,9 +128,19 @@ pub fn average(models: &[BevHeight]) -> Result<BevHeight, AverageError> {
         .zip(sums)
         .map(|((shape, _), sum)| (shape, sum.into_iter().map(|s| (s / n) as f32).collect()))
         .collect();
-    Ok(first.clone().map(&mut Replace {
-        means: means.into_iter(),
-    }))
+    Ok(with_values(first, means))
+}
+
+/// A copy of `model` (without autodiff) with every float tensor, in visit order, replaced by
+/// the next of `values` (as [`gather`] gives them).
+///
+/// The copy is made with [`Module::valid`], not `clone`: a clone shares its batch-norm running
+/// statistics with the original (burn's `RunningState` is an `Arc`), so mapping a clone would
+/// overwrite the original's statistics too.
+pub(super) fn with_values(model: &BevHeight, values: Vec<(Vec<usize>, Vec<f32>)>) -> BevHeight {
+    model.valid().map(&mut Replace {
+        means: values.into_iter(),
+    })
 }
 
 #[cfg(test)]

@@ -5,8 +5,11 @@
 //! optim.bpk     the AdamW state (moments per parameter id)
 //! state.json    epochs and steps done, seed, hyper-parameters
 //! config.yaml   the model configuration it was trained with
+//! ema/          with `--ema`: the moving average of the weights, as model.bpk + config.yaml
 //! ```
-//! `model.bpk` + `config.yaml` are all inference needs ([`load_model`]).
+//! `model.bpk` + `config.yaml` are all inference needs ([`load_model`]); `ema/` holds just
+//! those, so `bevheight import OUT/checkpoints/epoch-NNNN/ema` (or `average`) reads it as it
+//! reads a checkpoint folder.
 
 use std::path::{Path, PathBuf};
 
@@ -26,6 +29,8 @@ pub const OPTIM_FILE: &str = "optim.bpk";
 pub const STATE_FILE: &str = "state.json";
 /// File name of the model configuration.
 pub const CONFIG_FILE: &str = "config.yaml";
+/// Sub-folder of the moving average of the weights (`--ema`).
+pub const EMA_DIR: &str = "ema";
 
 /// Where a run stands, saved with each checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,6 +72,9 @@ pub fn save(
     cfg: &ModelConfig,
 ) -> Result<(), TrainError> {
     std::fs::create_dir_all(dir).map_err(|e| ck_err(dir, e))?;
+    // Without this the saved batch-norm statistics miss the last step's update, and a resumed
+    // run would continue from statistics one step old.
+    super::average::sync_running_stats(model);
     let p = dir.join(MODEL_FILE);
     model
         .clone()
@@ -77,6 +85,23 @@ pub fn save(
     let p = dir.join(STATE_FILE);
     let text = serde_json::to_string_pretty(state).map_err(|e| ck_err(&p, e))?;
     std::fs::write(&p, text).map_err(|e| ck_err(&p, e))?;
+    let p = dir.join(CONFIG_FILE);
+    let text = cfg.to_yaml().map_err(|e| ck_err(&p, e))?;
+    std::fs::write(&p, text).map_err(|e| ck_err(&p, e))
+}
+
+/// Writes the moving average `ema` of a run's weights into the checkpoint folder `dir`, as
+/// `dir/ema/model.bpk` + `dir/ema/config.yaml` (a folder [`load_model`] reads).
+///
+/// # Errors
+/// [`TrainError::Checkpoint`] when a file cannot be written.
+pub fn save_ema(dir: &Path, ema: &BevHeight, cfg: &ModelConfig) -> Result<(), TrainError> {
+    let dir = dir.join(EMA_DIR);
+    std::fs::create_dir_all(&dir).map_err(|e| ck_err(&dir, e))?;
+    let p = dir.join(MODEL_FILE);
+    ema.clone()
+        .save_file(&p)
+        .map_err(|e| ck_err(&p, format!("{e:?}")))?;
     let p = dir.join(CONFIG_FILE);
     let text = cfg.to_yaml().map_err(|e| ck_err(&p, e))?;
     std::fs::write(&p, text).map_err(|e| ck_err(&p, e))

@@ -17,6 +17,7 @@ pub mod average;
 pub mod checkpoint;
 pub mod clip;
 pub mod dataset;
+pub mod ema;
 pub mod height_labels;
 pub mod loss;
 pub mod preprocess;

@@ -29,6 +29,7 @@ use super::clip::clip_global_norm;
 use super::dataset::{
     Sample, Split, augment, augmentation_draw, list_ids, load_sample, load_sample_keep_raw,
 };
+use super::ema::WeightEma;
 use super::height_labels::HeightRule;
 use super::loss::{center_head_loss, height_bce};
 use super::schedule::LrSchedule;
@@ -88,6 +89,9 @@ pub struct TrainOptions {
     pub height_loss: Option<f32>,
     /// Which height each feature cell is trained towards by the height loss.
     pub height_rule: HeightRule,
+    /// Decay of a moving average of the weights kept beside them and saved with each
+    /// checkpoint (`ema/`, see [`WeightEma`]); `None`: off.
+    pub ema: Option<f64>,
 }
 
 /// A part of the network that [`train`] can keep fixed: its parameters get no gradient and no
@@ -171,6 +175,7 @@ impl Default for TrainOptions {
             stream: false,
             height_loss: None,
             height_rule: HeightRule::Lowest,
+            ema: None,
         }
     }
 }
@@ -595,6 +600,36 @@ fn csv_log(
     Ok(Some(f))
 }
 
+/// The moving average a run starts with: a resumed run's saved one (`ema/` of the checkpoint,
+/// `step` updates old), else `model`'s weights.
+fn start_ema(
+    model: &BevHeight,
+    decay: f64,
+    resume: Option<&Path>,
+    step: usize,
+) -> Result<WeightEma, TrainError> {
+    let saved = resume
+        .map(|dir| dir.join(checkpoint::EMA_DIR).join(checkpoint::MODEL_FILE))
+        .filter(|p| p.is_file());
+    match (resume, saved) {
+        (_, Some(path)) => {
+            // Into a copy (`valid`), not a clone: a clone shares its batch-norm statistics and
+            // loading it would overwrite the run's own.
+            let averaged = checkpoint::load_record(model.valid(), &path)?;
+            WeightEma::resume(&averaged, decay, step as u64)
+        }
+        (Some(dir), None) => {
+            tracing::warn!(
+                "{} has no ema/ (trained without --ema): the moving average starts at the \
+                 resumed weights",
+                dir.display()
+            );
+            WeightEma::new(model, decay)
+        }
+        (None, None) => WeightEma::new(model, decay),
+    }
+}
+
 /// Trains `cfg` on the DAIR-V2X-I folder `data`.
 ///
 /// # Errors
@@ -667,6 +702,10 @@ pub fn train(
         model = freeze_parts(model, &opts.freeze)?;
         tracing::info!(parts = ?opts.freeze, "frozen");
     }
+    let mut ema = match opts.ema {
+        None => None,
+        Some(decay) => Some(start_ema(&model, decay, opts.resume.as_deref(), step)?),
+    };
     if let Some(out) = &opts.out {
         std::fs::create_dir_all(out).map_err(|e| TrainError::Checkpoint {
             path: out.clone(),
@@ -718,6 +757,9 @@ pub fn train(
             let lr = schedule.at(step);
             let (next, stats) = train_step(model, &mut optim, &batch, lr, &ctx)?;
             model = next;
+            if let Some(ema) = ema.as_mut() {
+                ema.update(&model);
+            }
             let total = stats.loss;
             let log = StepLog {
                 step,
@@ -778,6 +820,9 @@ pub fn train(
                 epoch_loss: (epoch_loss.0 / epoch_loss.1 as f64) as f32,
             };
             checkpoint::save(&dir, &model, &optim, &state, cfg)?;
+            if let Some(ema) = &ema {
+                checkpoint::save_ema(&dir, &ema.weights(&model), cfg)?;
+            }
             tracing::info!(
                 epoch = done,
                 step,

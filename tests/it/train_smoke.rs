@@ -72,10 +72,18 @@ fn resumed_run_continues_exactly() {
     let out_a = dir.path().join("a");
     let mut opts = options(3, 5);
     opts.out = Some(out_a.clone());
+    opts.ema = Some(0.9);
     let full = train(&tiny(), &data, &opts).expect("uninterrupted run");
     assert_eq!(full.steps.len(), 3);
     let ck = out_a.join("checkpoints").join("epoch-0001");
-    for f in ["model.bpk", "optim.bpk", "state.json", "config.yaml"] {
+    for f in [
+        "model.bpk",
+        "optim.bpk",
+        "state.json",
+        "config.yaml",
+        "ema/model.bpk",
+        "ema/config.yaml",
+    ] {
         assert!(ck.join(f).is_file(), "{f} in {}", ck.display());
     }
     // The interrupted run's log (all three steps) is where the resumed run writes.
@@ -85,6 +93,7 @@ fn resumed_run_continues_exactly() {
     let mut opts_b = options(3, 5);
     opts_b.out = Some(out_b.clone());
     opts_b.resume = Some(ck);
+    opts_b.ema = Some(0.9);
     let resumed = train(&tiny(), &data, &opts_b).expect("resumed run");
     let steps: Vec<usize> = resumed.steps.iter().map(|s| s.step).collect();
     assert_eq!(steps, vec![1, 2]);
@@ -101,6 +110,35 @@ fn resumed_run_continues_exactly() {
         assert!(rel < 1e-4, "step {}: {} vs {}", a.step, a.loss, b.loss);
         assert_eq!(a.lr, b.lr);
     }
+    // The moving average resumes too: after step 3 it is the same with and without the break,
+    // and it is not the raw weights (the decay ramp gives steps 2 and 3 the weights 9/11, 3/4).
+    let device = burn::tensor::Device::flex();
+    let last = |out: &Path, part: &str| {
+        let dir = out.join("checkpoints").join("epoch-0003").join(part);
+        floats(
+            &bevheight::train::checkpoint::load_model(&dir, &device)
+                .expect("load")
+                .0,
+        )
+    };
+    let (ema_a, ema_b, raw_a) = (last(&out_a, "ema"), last(&out_b, "ema"), last(&out_a, ""));
+    assert_eq!(ema_a.len(), raw_a.len());
+    let max_diff = |x: &[f32], y: &[f32]| {
+        x.iter()
+            .zip(y)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max)
+    };
+    let resume_gap = max_diff(&ema_a, &ema_b);
+    // The raw weights, batch-norm statistics included, resume exactly: a checkpoint saves the
+    // statistics with the last step's update folded in.
+    let raw_gap = max_diff(&raw_a, &last(&out_b, ""));
+    assert!(raw_gap < 1e-3, "resumed weights off by {raw_gap}");
+    let from_raw = max_diff(&ema_a, &raw_a);
+    assert!(
+        resume_gap < from_raw / 100.0,
+        "resumed average off by {resume_gap}, against {from_raw} from the raw weights"
+    );
     // A different model configuration cannot resume this checkpoint.
     let mut other = tiny();
     other.head.head_conv = 8;
@@ -109,6 +147,40 @@ fn resumed_run_continues_exactly() {
         err.to_string().contains("different model configuration"),
         "{err}"
     );
+}
+
+#[test]
+fn resumed_run_keeps_the_batch_norm_statistics() {
+    // Without --ema nothing else folds the last step's pending statistics update in before the
+    // checkpoint is written (without the fix this measured the resumed weights off by 282).
+    let dir = tempfile::tempdir().expect("tempdir");
+    let data = dir.path().join("data");
+    synth(&data, 5, 6);
+    let out_a = dir.path().join("a");
+    let mut opts = options(2, 5);
+    opts.out = Some(out_a.clone());
+    train(&tiny(), &data, &opts).expect("uninterrupted run");
+    let out_b = dir.path().join("b");
+    let mut opts_b = options(2, 5);
+    opts_b.out = Some(out_b.clone());
+    opts_b.resume = Some(out_a.join("checkpoints").join("epoch-0001"));
+    train(&tiny(), &data, &opts_b).expect("resumed run");
+    let device = burn::tensor::Device::flex();
+    let weights = |out: &Path| {
+        let ck = out.join("checkpoints").join("epoch-0002");
+        floats(
+            &bevheight::train::checkpoint::load_model(&ck, &device)
+                .expect("load")
+                .0,
+        )
+    };
+    let (a, b) = (weights(&out_a), weights(&out_b));
+    let gap = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(gap < 1e-3, "resumed weights off by {gap}");
 }
 
 #[test]
