@@ -4,7 +4,7 @@
 # takes about an hour of one CPU core of a 2-core machine per model (flex backend,
 # `RAYON_NUM_THREADS=1`; flex scales poorly past one core on this network, so the two runs go
 # side by side); stages 2-7 fine-tune the height model on fresh scenes at the 192x320 input
-# (about 4.5 h of one core), stages 8-43 at 352x640 (`bevheight_synth_tiny_640`, the same
+# (about 4.5 h of one core), stages 8-44 at 352x640 (`bevheight_synth_tiny_640`, the same
 # weights at twice the resolution, about 5.5 h to stage 16; stages 17-23 on two lines, about
 # 20 min per 2400-scene epoch each, two at a time), see models/README.md.
 #
@@ -98,7 +98,7 @@ fine_tune 2061 3600 0.01 "$WORK/stage25e/checkpoints/epoch-0002/model.bpk" \
   2 1426 3e-4 30 261 "$WORK/stage26g"
 fine_tune 2067 2400 0.01 "$WORK/stage26g/checkpoints/epoch-0002/model.bpk" \
   2 952 4e-4 30 272 "$WORK/stage27j"
-# Stages 28-43: two sibling runs per stage from the same weights (other scenes, seeds and
+# Stages 28-44: two (stage 44: three) sibling runs per stage from the same weights (other scenes, seeds and
 # rates), then their element-wise mean (`bevheight average`); the next stage starts from the
 # best of the three on the selection scenes (from stage 33 on, also the mean of that mean
 # and the stage's start).
@@ -161,7 +161,12 @@ $BIN import "$WORK/stage42a/checkpoints/epoch-0002" -o "$WORK/stage42a-e2.bpk"
 fine_tune 2129 2400 0.01 "$WORK/stage42a-e2.bpk" 2 952 2e-4 30 431 "$WORK/stage43a"
 fine_tune 2131 2400 0.01 "$WORK/stage42a-e2.bpk" 2 952 3e-4 30 432 "$WORK/stage43b"
 soup soup43 stage43a stage43b
-# Shipped: mix 43, the mean of stage 42a epoch 2 and soup 43, the best Car moderate on 300
-# selection scenes (seed 11) among the stage 7-43 epochs and the averages tried, see
-# models/README.md.
-$BIN average "$WORK/stage42a-e2.bpk" "$WORK/soup43.bpk" -o "$WORK/bevheight_synth_tiny_640.bpk"
+$BIN average "$WORK/stage42a-e2.bpk" "$WORK/soup43.bpk" -o "$WORK/mix43.bpk"
+# Stage 44: three siblings from mix 43 at 2e-4, 1.5e-4 and 1e-4.
+fine_tune 2133 2400 0.01 "$WORK/mix43.bpk" 2 952 2e-4 30 441 "$WORK/stage44a"
+fine_tune 2135 2400 0.01 "$WORK/mix43.bpk" 2 952 1.5e-4 30 442 "$WORK/stage44b"
+fine_tune 2137 2400 0.01 "$WORK/mix43.bpk" 2 952 1e-4 30 443 "$WORK/stage44c"
+# Shipped: stage 44c epoch 2, the best Car moderate on 300 selection scenes (seed 11) among the
+# stage 7-45 epochs and the averages tried, see models/README.md (stage 45, from 44c with
+# --ema, scored below it and is not needed here).
+$BIN import "$WORK/stage44c/checkpoints/epoch-0002" -o "$WORK/bevheight_synth_tiny_640.bpk"
