@@ -123,18 +123,12 @@ fn resumed_run_continues_exactly() {
     };
     let (ema_a, ema_b, raw_a) = (last(&out_a, "ema"), last(&out_b, "ema"), last(&out_a, ""));
     assert_eq!(ema_a.len(), raw_a.len());
-    let max_diff = |x: &[f32], y: &[f32]| {
-        x.iter()
-            .zip(y)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max)
-    };
-    let resume_gap = max_diff(&ema_a, &ema_b);
+    let resume_gap = max_abs_diff(&ema_a, &ema_b);
     // The raw weights, batch-norm statistics included, resume exactly: a checkpoint saves the
     // statistics with the last step's update folded in.
-    let raw_gap = max_diff(&raw_a, &last(&out_b, ""));
+    let raw_gap = max_abs_diff(&raw_a, &last(&out_b, ""));
     assert!(raw_gap < 1e-3, "resumed weights off by {raw_gap}");
-    let from_raw = max_diff(&ema_a, &raw_a);
+    let from_raw = max_abs_diff(&ema_a, &raw_a);
     assert!(
         resume_gap < from_raw / 100.0,
         "resumed average off by {resume_gap}, against {from_raw} from the raw weights"
@@ -174,12 +168,7 @@ fn resumed_run_keeps_the_batch_norm_statistics() {
                 .0,
         )
     };
-    let (a, b) = (weights(&out_a), weights(&out_b));
-    let gap = a
-        .iter()
-        .zip(&b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0f32, f32::max);
+    let gap = max_abs_diff(&weights(&out_a), &weights(&out_b));
     assert!(gap < 1e-3, "resumed weights off by {gap}");
 }
 
@@ -372,6 +361,14 @@ fn bevheight_plus_samples_carry_both_lifts_and_overfit_five_scenes() {
         "loss must fall at least 2×: first 3 steps {first}, last 3 {last}"
     );
     assert!(report.steps.iter().all(|s| s.grad_norm.is_finite()));
+}
+
+/// The largest element-wise difference of two equally long float lists.
+fn max_abs_diff(x: &[f32], y: &[f32]) -> f32 {
+    x.iter()
+        .zip(y)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max)
 }
 
 /// Every float of `m` (parameters and BatchNorm running statistics), in visiting order.
