@@ -71,20 +71,26 @@ pub fn save(
     state: &RunState,
     cfg: &ModelConfig,
 ) -> Result<(), TrainError> {
-    std::fs::create_dir_all(dir).map_err(|e| ck_err(dir, e))?;
     // Without this the saved batch-norm statistics miss the last step's update, and a resumed
     // run would continue from statistics one step old.
     super::average::sync_running_stats(model);
+    write_weights(dir, model, cfg)?;
+    let p = dir.join(OPTIM_FILE);
+    optim.save(&p).map_err(|e| ck_err(&p, format!("{e:?}")))?;
+    let p = dir.join(STATE_FILE);
+    let text = serde_json::to_string_pretty(state).map_err(|e| ck_err(&p, e))?;
+    std::fs::write(&p, text).map_err(|e| ck_err(&p, e))
+}
+
+/// Writes `model.bpk` and `config.yaml` into `dir` (created if needed): what [`load_model`]
+/// reads.
+fn write_weights(dir: &Path, model: &BevHeight, cfg: &ModelConfig) -> Result<(), TrainError> {
+    std::fs::create_dir_all(dir).map_err(|e| ck_err(dir, e))?;
     let p = dir.join(MODEL_FILE);
     model
         .clone()
         .save_file(&p)
         .map_err(|e| ck_err(&p, format!("{e:?}")))?;
-    let p = dir.join(OPTIM_FILE);
-    optim.save(&p).map_err(|e| ck_err(&p, format!("{e:?}")))?;
-    let p = dir.join(STATE_FILE);
-    let text = serde_json::to_string_pretty(state).map_err(|e| ck_err(&p, e))?;
-    std::fs::write(&p, text).map_err(|e| ck_err(&p, e))?;
     let p = dir.join(CONFIG_FILE);
     let text = cfg.to_yaml().map_err(|e| ck_err(&p, e))?;
     std::fs::write(&p, text).map_err(|e| ck_err(&p, e))
@@ -96,15 +102,7 @@ pub fn save(
 /// # Errors
 /// [`TrainError::Checkpoint`] when a file cannot be written.
 pub fn save_ema(dir: &Path, ema: &BevHeight, cfg: &ModelConfig) -> Result<(), TrainError> {
-    let dir = dir.join(EMA_DIR);
-    std::fs::create_dir_all(&dir).map_err(|e| ck_err(&dir, e))?;
-    let p = dir.join(MODEL_FILE);
-    ema.clone()
-        .save_file(&p)
-        .map_err(|e| ck_err(&p, format!("{e:?}")))?;
-    let p = dir.join(CONFIG_FILE);
-    let text = cfg.to_yaml().map_err(|e| ck_err(&p, e))?;
-    std::fs::write(&p, text).map_err(|e| ck_err(&p, e))
+    write_weights(&dir.join(EMA_DIR), ema, cfg)
 }
 
 /// The folder of the checkpoint after `epoch` epochs under a run's output folder.

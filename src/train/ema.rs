@@ -80,7 +80,8 @@ impl WeightEma {
         self.updates += 1;
     }
 
-    /// `model` with the averaged weights (structure, device and parameter ids kept).
+    /// A copy of `model` (without autodiff) with the averaged weights; structure and parameter
+    /// ids kept.
     pub fn weights(&self, model: &BevHeight) -> BevHeight {
         with_values(model, self.values.clone())
     }
