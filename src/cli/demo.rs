@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::data::synth::{self, SynthConfig, writer};
-use crate::detector::{Backend, Box3d, Detector};
+use crate::detector::{Backend, Box3d, Detector, TestView};
 use crate::eval::dair::{DEFAULT_SCORE_THRESHOLD, dair_label_to_road_box, read_dair_labels};
 use crate::eval::kitti::{Metric, Overlap};
 use crate::eval::model::{detect_folder, read_frame, score};
@@ -38,6 +38,11 @@ static EMBEDDED_ALIGNED: Aligned<EMBEDDED_LEN> =
 /// The embedded model's weights: a `.bpk` package of [`EMBEDDED_PRESET`], 256-byte aligned.
 pub static EMBEDDED_WEIGHTS: &[u8] = &EMBEDDED_ALIGNED.0;
 
+/// The test-time passes the demo runs the embedded model with, beside the frame itself: the
+/// image flipped with the mirrored calibration, the input crop 8 rows higher, and both. Chosen
+/// on the selection scenes (models/README.md); `--single-pass` runs without them.
+pub const EMBEDDED_TEST_VIEWS: [&str; 3] = ["flip", "shift=0,-8", "flip+shift=0,-8"];
+
 /// Arguments of `bevheight demo` (all optional).
 #[derive(Debug, Clone, clap::Args)]
 pub struct DemoArgs {
@@ -58,6 +63,14 @@ pub struct DemoArgs {
     /// Compute backend: flex (CPU), or wgpu / cuda when built with that feature.
     #[arg(long, default_value = "flex")]
     pub backend: Backend,
+    /// Run each scene once, without the test-time passes of [`EMBEDDED_TEST_VIEWS`] (a quarter
+    /// of the network time).
+    #[arg(long, conflicts_with = "test_views")]
+    pub single_pass: bool,
+    /// Test-time passes instead of [`EMBEDDED_TEST_VIEWS`] (as `eval model --test-view`,
+    /// repeatable).
+    #[arg(long = "test-view", value_name = "VIEW")]
+    pub test_views: Vec<TestView>,
 }
 
 /// The synthetic scenes the embedded model was trained on: 640×360, default object counts.
@@ -118,6 +131,21 @@ fn draw_first(detector: &Detector, root: &Path, id: &str, out: &Path) -> Result<
     Ok(files.to_vec())
 }
 
+/// The test-time views a demo run uses: none with `--single-pass`, the listed ones, or the
+/// embedded default.
+fn demo_views(args: &DemoArgs) -> Result<Vec<TestView>> {
+    if args.single_pass {
+        return Ok(Vec::new());
+    }
+    if !args.test_views.is_empty() {
+        return Ok(args.test_views.clone());
+    }
+    EMBEDDED_TEST_VIEWS
+        .iter()
+        .map(|v| v.parse().map_err(|e: String| anyhow::anyhow!(e)))
+        .collect()
+}
+
 /// Runs the job.
 ///
 /// # Errors
@@ -125,13 +153,25 @@ fn draw_first(detector: &Detector, root: &Path, id: &str, out: &Path) -> Result<
 pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     anyhow::ensure!(args.scenes > 0, "--scenes must be at least 1");
     let device = args.backend.device()?;
-    let detector = match &args.weights {
+    let mut detector = match &args.weights {
         Some(path) => Detector::load_package(path, &device)?,
         None => Detector::load_static(EMBEDDED_PRESET, EMBEDDED_WEIGHTS, &device)?,
     };
-    let model_name = args.weights.as_ref().map_or_else(
-        || format!("embedded {EMBEDDED_PRESET}"),
-        |p| p.display().to_string(),
+    detector.set_test_views(demo_views(args)?)?;
+    let views = detector.test_views().len();
+    let model_name = format!(
+        "{}{}",
+        args.weights.as_ref().map_or_else(
+            || format!("embedded {EMBEDDED_PRESET}"),
+            |p| p.display().to_string(),
+        ),
+        match views {
+            0 => " in a single pass".to_string(),
+            n => format!(
+                " with {n} test-time pass{} beside each frame",
+                if n == 1 { "" } else { "es" }
+            ),
+        }
     );
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

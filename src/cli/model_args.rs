@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use crate::detector::{Backend, Detector};
+use crate::detector::{Backend, Detector, TestView};
 
 /// `--model`, `--weights`, `--backend`.
 #[derive(Debug, Clone, clap::Args)]
@@ -23,6 +23,20 @@ pub struct ModelArgs {
     /// Run with random weights (testing only); otherwise `--weights` is required.
     #[arg(long)]
     pub random_weights: bool,
+    /// Test-time flip: also run every image flipped left to right with the mirrored
+    /// calibration and average the two passes' head maps before decoding (twice the network
+    /// time). Needs a preset whose BEV grid is centred on y = 0.
+    #[arg(long)]
+    pub flip_test: bool,
+    /// An extra test-time pass, averaged like `--flip-test`'s (repeatable): `flip`,
+    /// `shift=DX,DY` (the input crop moved right/down by whole pixels: an exact shift, the
+    /// lift tables follow) or both, `flip+shift=0,-8`.
+    #[arg(long = "test-view", value_name = "VIEW")]
+    pub test_views: Vec<TestView>,
+    /// A further `.bpk` package of the same preset whose head maps are averaged with the main
+    /// weights' (an ensemble, repeatable; one more network pass per view each).
+    #[arg(long = "ensemble", value_name = "W.bpk")]
+    pub ensemble: Vec<PathBuf>,
 }
 
 impl ModelArgs {
@@ -38,7 +52,7 @@ impl ModelArgs {
                  --random-weights to run an untrained network on purpose"
             );
         }
-        let detector = match (&self.model, &self.weights) {
+        let mut detector = match (&self.model, &self.weights) {
             (Some(preset), weights) => Detector::load(preset, weights.as_deref(), &device)?,
             (None, Some(w)) if w.extension().and_then(|e| e.to_str()) == Some("bpk") => {
                 Detector::load_package(w, &device)?
@@ -48,22 +62,43 @@ impl ModelArgs {
                  is a .bpk package"
             ),
         };
+        detector.set_test_views(test_views(self.flip_test, &self.test_views))?;
+        for member in &self.ensemble {
+            detector
+                .add_member_package(member)
+                .with_context(|| format!("--ensemble {}", member.display()))?;
+        }
         Ok(detector)
     }
 
     /// A short description for logs.
     pub fn describe(&self) -> String {
         format!(
-            "model {} weights {} on {}",
+            "model {} weights {} on {}{}",
             self.model
                 .as_ref()
                 .map_or("(from package)".into(), |p| p.display().to_string()),
             self.weights
                 .as_ref()
                 .map_or("(random)".into(), |p| p.display().to_string()),
-            self.backend
+            self.backend,
+            match (self.flip_test, self.test_views.len()) {
+                (false, 0) => String::new(),
+                (true, 0) => " with test-time flip".into(),
+                (flip, n) => format!(" with {} test-time views", n + usize::from(flip)),
+            }
         )
     }
+}
+
+/// The test-time views of `--flip-test` and `--test-view`: the flip first (once), then the
+/// listed views in order.
+pub fn test_views(flip_test: bool, listed: &[TestView]) -> Vec<TestView> {
+    let mut views = listed.to_vec();
+    if flip_test && !views.contains(&TestView::FLIP) {
+        views.insert(0, TestView::FLIP);
+    }
+    views
 }
 
 /// Loads with context naming the arguments.

@@ -8,6 +8,8 @@
 //! ```
 //! A [`Geometry`] is built off the hot path; its pooling indices are uploaded on first use and
 //! cached by [`Geometry::id`] (a few snapshots, so several cameras can share one Detector).
+//! Optionally each frame also runs through [`TestView`]s (flipped, shifted) and through further
+//! networks of the same preset (an ensemble); their head maps are averaged before one decode.
 
 #![deny(missing_docs)]
 
@@ -15,9 +17,11 @@ pub mod backend;
 pub mod boxes;
 pub mod package;
 pub mod preprocess;
+mod snapshot_cache;
+pub mod test_view;
 
 use std::path::Path;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 
 use burn::tensor::{Device, Tensor, TensorData};
@@ -27,14 +31,18 @@ use serde::{Deserialize, Serialize};
 pub use backend::{Backend, BackendError};
 pub use boxes::Box3d;
 pub use package::{PackageError, resolve_preset};
+pub use test_view::TestView;
+
+use snapshot_cache::SnapshotCache;
 
 use crate::calib::Calibration;
 use crate::frame::{Frame, FrameError};
+use crate::geometry::mirror::{mirror_calibration, mirror_image};
+use crate::geometry::mlp_input::mlp_input;
 use crate::geometry::{Geometry, GeometryError};
+use crate::model::decode::TaskMaps;
+use crate::model::view_average::average_views;
 use crate::model::{BevHeight, ModelConfig, PoolIndex, decode, task_maps};
-
-/// How many geometry snapshots keep their uploaded pooling indices.
-const POOL_CACHE: usize = 8;
 
 /// Why the Detector could not load or run.
 #[derive(Debug, thiserror::Error)]
@@ -51,6 +59,26 @@ pub enum DetectorError {
     /// The lift geometry could not be built for this calibration.
     #[error("geometry: {0}")]
     Geometry(#[from] GeometryError),
+    /// Test-time flipping needs a BEV grid (and head grid) symmetric about `y = 0`.
+    #[error(
+        "test-time flip needs a BEV grid symmetric about y = 0, but the preset's grid y is \
+         [{lower}, {upper}] (head pc_range y {pc_range_y}): centre grid.y and decode.pc_range \
+         on 0 or run without the flip"
+    )]
+    FlipNeedsSymmetricGrid {
+        /// Grid y lower bound, metres.
+        lower: f64,
+        /// Grid y upper bound, metres.
+        upper: f64,
+        /// The decoder's `pc_range[1]`, metres.
+        pc_range_y: f32,
+    },
+    /// An ensemble member of another preset.
+    #[error(
+        "an ensemble member must be a package of the same preset (input, bins, grid, widths) \
+         as the main weights: import it for that preset"
+    )]
+    EnsembleMismatch,
     /// The geometry was built for another model configuration.
     #[error(
         "geometry was built for input {geo_w}×{geo_h} / stride {geo_s}, but the model takes \
@@ -77,7 +105,8 @@ pub enum DetectorError {
 pub struct StageTimings {
     /// Resize, crop, normalise and upload.
     pub preprocess_ms: f64,
-    /// The network forward pass up to the head maps on the host (lift + pooling included).
+    /// The network forward pass up to the head maps on the host (lift + pooling included;
+    /// with test-time flipping, the mirrored pass and its preprocessing too).
     pub network_ms: f64,
     /// Top-K, NMS and box conversion.
     pub decode_ms: f64,
@@ -100,13 +129,27 @@ pub struct Detections {
     pub timings: StageTimings,
 }
 
+/// What one [`TestView`] needs for one geometry snapshot.
+#[derive(Debug)]
+struct ViewData {
+    /// The view's image transform.
+    ida: crate::geometry::ImageTransform,
+    /// The MLP input of the view's calibration at the frame's own crop.
+    mlp_input: [f32; 27],
+    /// Its pooling indices, uploaded.
+    pools: Vec<PoolIndex>,
+}
+
 /// A loaded network, ready to detect.
 pub struct Detector {
     config: ModelConfig,
     model: BevHeight,
     device: Device,
     class_names: Vec<String>,
-    pools: Mutex<Vec<(u64, Arc<Vec<PoolIndex>>)>>,
+    pools: SnapshotCache<Vec<PoolIndex>>,
+    views: SnapshotCache<Vec<ViewData>>,
+    test_views: Vec<TestView>,
+    members: Vec<BevHeight>,
 }
 
 impl std::fmt::Debug for Detector {
@@ -178,8 +221,91 @@ impl Detector {
             model,
             device,
             class_names,
-            pools: Mutex::new(Vec::new()),
+            pools: SnapshotCache::new(),
+            views: SnapshotCache::new(),
+            test_views: Vec::new(),
+            members: Vec::new(),
         }
+    }
+
+    /// Turns test-time flipping on or off ([`set_test_views`](Self::set_test_views) with
+    /// [`TestView::FLIP`] alone, or none): every frame also runs flipped left to right with the
+    /// mirrored calibration and the two passes' head maps are averaged before decoding
+    /// (CenterPoint's flip test), at twice the network time.
+    ///
+    /// # Errors
+    /// As [`set_test_views`](Self::set_test_views).
+    pub fn set_flip_test(&mut self, on: bool) -> Result<(), DetectorError> {
+        self.set_test_views(if on { vec![TestView::FLIP] } else { Vec::new() })
+    }
+
+    /// Sets the extra passes of test-time augmentation (none by default). Each frame runs as
+    /// it is and once per view; the head maps are averaged (heatmaps as probabilities,
+    /// headings as axes, see [`average_views`]) and decoded once.
+    ///
+    /// # Errors
+    /// [`DetectorError::FlipNeedsSymmetricGrid`] for a mirrored view when the preset's grid
+    /// is not centred on `y = 0` (the mirrored view would cover other ground).
+    pub fn set_test_views(&mut self, views: Vec<TestView>) -> Result<(), DetectorError> {
+        if views.iter().any(|v| v.mirror) {
+            let y = self.config.geometry_config().grid.y;
+            let decode = &self.config.decode;
+            let cell = decode.out_size_factor as f64 * f64::from(decode.voxel_size[1]);
+            let rows = ((y.upper - y.lower) / cell).round() as usize;
+            let symmetric = (y.lower + y.upper).abs() <= 1e-6 * y.upper.abs().max(1.0)
+                && decode.is_symmetric_in_y(rows);
+            if !symmetric {
+                return Err(DetectorError::FlipNeedsSymmetricGrid {
+                    lower: y.lower,
+                    upper: y.upper,
+                    pc_range_y: decode.pc_range[1],
+                });
+            }
+        }
+        self.test_views = views;
+        Ok(())
+    }
+
+    /// Adds a network of the same preset whose head maps are averaged with this one's (an
+    /// ensemble; every test-time view runs through each network).
+    ///
+    /// # Errors
+    /// [`DetectorError::EnsembleMismatch`] when `config` is not this detector's preset.
+    pub fn add_member(
+        &mut self,
+        config: &ModelConfig,
+        model: BevHeight,
+    ) -> Result<(), DetectorError> {
+        if *config != self.config {
+            return Err(DetectorError::EnsembleMismatch);
+        }
+        self.members.push(model);
+        Ok(())
+    }
+
+    /// Loads a `.bpk` package as an ensemble member ([`add_member`](Self::add_member)).
+    ///
+    /// # Errors
+    /// [`DetectorError::Package`] for a file that is not a package,
+    /// [`DetectorError::EnsembleMismatch`] for one of another preset.
+    pub fn add_member_package(&mut self, path: &Path) -> Result<(), DetectorError> {
+        let config = package::package_preset(path)?;
+        if config != self.config {
+            return Err(DetectorError::EnsembleMismatch);
+        }
+        let mut model = BevHeight::new(&config, &self.device);
+        package::load_weights(&mut model, &config, path)?;
+        self.add_member(&config, model)
+    }
+
+    /// How many networks run per view (1 + the ensemble members).
+    pub fn networks(&self) -> usize {
+        1 + self.members.len()
+    }
+
+    /// The extra test-time passes ([`set_test_views`](Self::set_test_views)).
+    pub fn test_views(&self) -> &[TestView] {
+        &self.test_views
     }
 
     /// The model configuration.
@@ -218,29 +344,74 @@ impl Detector {
         )?)
     }
 
-    /// The pooling indices of a geometry snapshot, uploaded once and cached by its id. Call it
-    /// off the hot path (e.g. right after a calibration rebuild) to keep the first frame fast.
+    /// The pooling indices of a geometry snapshot, uploaded once and cached by its id (with
+    /// test-time flipping on, the mirrored view's too). Call it off the hot path (e.g. right
+    /// after a calibration rebuild) to keep the first frame fast.
     ///
     /// # Errors
-    /// [`DetectorError::GeometryMismatch`] if the geometry belongs to another configuration.
+    /// [`DetectorError::GeometryMismatch`] if the geometry belongs to another configuration,
+    /// [`DetectorError::Geometry`] if the mirrored view's tables cannot be built.
     pub fn prepare(&self, geometry: &Geometry) -> Result<Arc<Vec<PoolIndex>>, DetectorError> {
         self.check_geometry(geometry)?;
-        let mut cache = self.pools.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some((_, pool)) = cache.iter().find(|(id, _)| *id == geometry.id) {
-            return Ok(pool.clone());
+        let pool = self
+            .pools
+            .get_or_try_insert(geometry.id, || -> Result<_, DetectorError> {
+                Ok(self.upload_pools(geometry))
+            })?;
+        if !self.test_views.is_empty() {
+            self.prepare_views(geometry)?;
         }
-        let pool = Arc::new(
-            geometry
-                .tables
-                .iter()
-                .map(|t| PoolIndex::new(t, &self.device))
-                .collect::<Vec<_>>(),
-        );
-        if cache.len() >= POOL_CACHE {
-            cache.remove(0);
-        }
-        cache.push((geometry.id, pool.clone()));
         Ok(pool)
+    }
+
+    /// The test-time views of a snapshot, built and uploaded once.
+    fn prepare_views(&self, geometry: &Geometry) -> Result<Arc<Vec<ViewData>>, DetectorError> {
+        self.views.get_or_try_insert(geometry.id, || {
+            let mirrored = mirror_calibration(&geometry.calibration);
+            self.test_views
+                .iter()
+                .map(|view| {
+                    let mut ida = geometry.ida;
+                    ida.offset_x -= f64::from(view.shift[0]);
+                    ida.offset_y -= f64::from(view.shift[1]);
+                    let calibration = if view.mirror {
+                        &mirrored
+                    } else {
+                        &geometry.calibration
+                    };
+                    let built = Geometry::build_with_transform(
+                        calibration,
+                        &geometry.config,
+                        ida,
+                        geometry.generation,
+                    )?;
+                    // The camera-aware MLP sees the frame's own crop: it normalises its input
+                    // with batch statistics, and a network trained at one crop has next to no
+                    // variance in the crop entries, so a shifted crop there would be far out
+                    // of range. The lift tables carry the true shift.
+                    let mlp_input = mlp_input(
+                        &calibration.intrinsics.k,
+                        &geometry.ida,
+                        &nalgebra::Matrix3::identity(),
+                        &calibration.extrinsics.camera_to_road_matrix(),
+                    );
+                    Ok(ViewData {
+                        ida,
+                        mlp_input,
+                        pools: self.upload_pools(&built),
+                    })
+                })
+                .collect()
+        })
+    }
+
+    /// Uploads a snapshot's lift tables as pooling indices.
+    fn upload_pools(&self, geometry: &Geometry) -> Vec<PoolIndex> {
+        geometry
+            .tables
+            .iter()
+            .map(|t| PoolIndex::new(t, &self.device))
+            .collect()
     }
 
     fn check_geometry(&self, geometry: &Geometry) -> Result<(), DetectorError> {
@@ -296,16 +467,43 @@ impl Detector {
             .into());
         }
         let pool = self.prepare(geometry)?;
-        let values = preprocess::preprocess(image, &geometry.ida, &self.config.input);
-        let (h, w) = (self.config.input.height, self.config.input.width);
-        let img = Tensor::<4>::from_data(TensorData::new(values, [1, 3, h, w]), &self.device);
-        let mlp = Tensor::<2>::from_data(
-            TensorData::new(geometry.mlp_input.to_vec(), [1, 27]),
-            &self.device,
-        );
+        let (img, mlp) = self.upload(image, &geometry.ida, &geometry.mlp_input);
         let t_pre = Instant::now();
-        let out = self.model.forward_lifts(img, mlp, &pool);
-        let maps = task_maps(&out.tasks, 0);
+        let networks = std::iter::once(&self.model).chain(&self.members);
+        let mut passes: Vec<Vec<TaskMaps>> = networks
+            .clone()
+            .map(|net| head_maps(net, img.clone(), mlp.clone(), &pool))
+            .collect();
+        if !self.test_views.is_empty() {
+            let data = self.prepare_views(geometry)?;
+            let flipped = self
+                .test_views
+                .iter()
+                .any(|v| v.mirror)
+                .then(|| mirror_image(image));
+            for (view, data) in self.test_views.iter().zip(data.iter()) {
+                let source = match (&flipped, view.mirror) {
+                    (Some(f), true) => f,
+                    _ => image,
+                };
+                let (img, mlp) = self.upload(source, &data.ida, &data.mlp_input);
+                for net in networks.clone() {
+                    let out = head_maps(net, img.clone(), mlp.clone(), &data.pools);
+                    passes.push(if view.mirror {
+                        out.iter().map(TaskMaps::unmirrored).collect()
+                    } else {
+                        out
+                    });
+                }
+            }
+        }
+        let maps: Vec<TaskMaps> = if passes.len() == 1 {
+            passes.remove(0)
+        } else {
+            (0..passes[0].len())
+                .map(|task| average_views(&passes.iter().map(|p| &p[task]).collect::<Vec<_>>()))
+                .collect()
+        };
         let t_net = Instant::now();
         let boxes = decode::decode(&maps, &self.config.decode)
             .iter()
@@ -324,6 +522,21 @@ impl Detector {
         ))
     }
 
+    /// Preprocesses one image with an image transform and uploads it with an MLP input.
+    fn upload(
+        &self,
+        image: &RgbImage,
+        ida: &crate::geometry::ImageTransform,
+        mlp_input: &[f32; 27],
+    ) -> (Tensor<4>, Tensor<2>) {
+        let values = preprocess::preprocess(image, ida, &self.config.input);
+        let (h, w) = (self.config.input.height, self.config.input.width);
+        let img = Tensor::<4>::from_data(TensorData::new(values, [1, 3, h, w]), &self.device);
+        let mlp =
+            Tensor::<2>::from_data(TensorData::new(mlp_input.to_vec(), [1, 27]), &self.device);
+        (img, mlp)
+    }
+
     /// Writes the network as a `.bpk` package with its preset recorded inside, atomically
     /// (a `.partial` file renamed into place).
     ///
@@ -337,6 +550,16 @@ impl Detector {
             source,
         )?)
     }
+}
+
+/// A network up to the head maps of one uploaded image, on the host.
+fn head_maps(
+    net: &BevHeight,
+    img: Tensor<4>,
+    mlp: Tensor<2>,
+    pools: &[PoolIndex],
+) -> Vec<TaskMaps> {
+    task_maps(&net.forward_lifts(img, mlp, pools).tasks, 0)
 }
 
 #[cfg(test)]

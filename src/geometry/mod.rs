@@ -10,6 +10,7 @@ pub mod grid;
 pub mod image_transform;
 pub mod lift;
 pub mod lift_table;
+pub mod mirror;
 pub mod mlp_input;
 pub mod perturb;
 pub mod snapshot;

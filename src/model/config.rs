@@ -440,6 +440,16 @@ pub struct DecodeConfig {
     pub post_max_size: usize,
 }
 
+impl DecodeConfig {
+    /// True when a head map of `rows` rows covers `y` symmetrically about 0 (`pc_range[1] =
+    /// −rows·osf·vy / 2`), so the map of a view mirrored in `y` is this one with its rows
+    /// reversed (test-time flipping).
+    pub fn is_symmetric_in_y(&self, rows: usize) -> bool {
+        let span = rows as f32 * self.out_size_factor as f32 * self.voxel_size[1];
+        (2.0 * self.pc_range[1] + span).abs() <= 1e-4 * span.max(1.0)
+    }
+}
+
 /// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
 pub const PRESETS: [(&str, &str); 18] = [
     (

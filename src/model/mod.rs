@@ -34,6 +34,7 @@ pub mod layers;
 pub mod pooling;
 pub mod resnet;
 pub mod second_fpn;
+pub mod view_average;
 pub mod weights;
 
 use burn::module::Module;

@@ -6,6 +6,7 @@
 //! | `model.weights` | `""` | `.bpk` package, official `.safetensors` or `.ckpt` |
 //! | `model.random_weights` | `false` | run without weights (tests only) |
 //! | `model.backend` | `flex` | compute backend (`flex` CPU; `wgpu`/`cuda` when built in) |
+//! | `model.test_views` | `[]` | extra test-time passes averaged with each frame's (`flip`, `shift=DX,DY`, `flip+shift=…`; see `eval model --test-view`) |
 //! | `road_frame` | `road` | the frame boxes are published in; TF lookups `road_frame ← camera` |
 //! | `score_threshold` | `0.3` | boxes below are not published |
 //! | `diagnostics_period_s` | `1.0` | `/diagnostics` period |
@@ -88,6 +89,8 @@ pub struct NodeConfig {
     pub random_weights: bool,
     /// Compute backend.
     pub backend: crate::detector::Backend,
+    /// Extra test-time passes per frame.
+    pub test_views: Vec<crate::detector::TestView>,
     /// Output / road frame.
     pub road_frame: String,
     /// Score threshold.
@@ -181,6 +184,11 @@ impl NodeConfig {
             }
         };
         let backend = p.str_or("model.backend", "flex")?;
+        let test_views = p
+            .strings_or("model.test_views", &[])?
+            .iter()
+            .map(|v| v.parse().map_err(|e: String| bad("model.test_views", e)))
+            .collect::<Result<Vec<_>, _>>()?;
         let score = p.f64_or("score_threshold", 0.3)?;
         if !(0.0..=1.0).contains(&score) {
             return Err(bad("score_threshold", format!("{score} is not in [0, 1]")));
@@ -207,6 +215,7 @@ impl NodeConfig {
             backend: backend
                 .parse()
                 .map_err(|e| bad("model.backend", format!("{backend:?}: {e}")))?,
+            test_views,
             road_frame: p.str_or("road_frame", "road")?,
             score_threshold: score as f32,
             diagnostics_period_s: period,
@@ -222,6 +231,38 @@ impl NodeConfig {
 mod tests {
     use super::*;
     use crate::ros::params::parse_params_yaml;
+
+    #[test]
+    fn test_views_are_read_and_a_bad_one_is_named() {
+        let p = parse_params_yaml(
+            "/**: {ros__parameters: {model: {test_views: [flip, 'shift=0,-8']}}}",
+            "/bevheight",
+        )
+        .unwrap();
+        let c = NodeConfig::from_params(&p).unwrap();
+        assert_eq!(
+            c.test_views,
+            vec![
+                crate::detector::TestView::FLIP,
+                crate::detector::TestView {
+                    mirror: false,
+                    shift: [0, -8]
+                }
+            ]
+        );
+        let p = parse_params_yaml(
+            "/**: {ros__parameters: {model: {test_views: [turn]}}}",
+            "/bevheight",
+        )
+        .unwrap();
+        let err = NodeConfig::from_params(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("model.test_views") && err.contains("`flip`"),
+            "{err}"
+        );
+        let p = parse_params_yaml("/**: {ros__parameters: {}}", "/bevheight").unwrap();
+        assert!(NodeConfig::from_params(&p).unwrap().test_views.is_empty());
+    }
 
     #[test]
     fn single_camera_defaults_and_pose() {

@@ -35,7 +35,7 @@ pub fn load(config: &NodeConfig) -> anyhow::Result<Box<dyn DetectStep>> {
         );
     }
     let device = config.backend.device()?;
-    let detector = Detector::load(&config.preset, config.weights.as_deref(), &device)
+    let mut detector = Detector::load(&config.preset, config.weights.as_deref(), &device)
         .with_context(|| {
             format!(
                 "loading model.preset {} with model.weights {}",
@@ -46,6 +46,9 @@ pub fn load(config: &NodeConfig) -> anyhow::Result<Box<dyn DetectStep>> {
                     .map_or("(random)".into(), |w| w.display().to_string())
             )
         })?;
+    detector
+        .set_test_views(config.test_views.clone())
+        .context("model.test_views")?;
     Ok(Box::new(DetectorStep::new(detector)))
 }
 

@@ -52,6 +52,10 @@ fn demo_runs_with_no_arguments_but_an_output_folder() {
     );
     let ap = headline_ap(&stdout);
     assert!((0.0..=100.0).contains(&ap), "AP {ap}");
+    assert!(
+        stdout.contains("with 3 test-time passes beside each frame"),
+        "the demo runs the embedded test-time views by default: {stdout}"
+    );
     let boxes_png = image::open(out.join("000000_boxes.png"))
         .expect("annotated image")
         .to_rgb8();

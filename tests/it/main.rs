@@ -30,5 +30,6 @@ mod resnet_bottleneck;
 mod ros_node;
 mod support;
 mod synth;
+mod test_views;
 mod tf_buffer;
 mod train_smoke;

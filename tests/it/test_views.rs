@@ -1,0 +1,222 @@
+//! Test-time views (`--flip-test`, `--test-view`): the mirrored view seen by the shipped model,
+//! the averaging of passes, and the errors of presets the flip cannot serve.
+
+use std::path::Path;
+use std::process::Command;
+
+use bevheight::cli::demo::{EMBEDDED_PRESET, EMBEDDED_WEIGHTS};
+use bevheight::detector::{Box3d, Detector, DetectorError, TestView};
+use bevheight::eval::model::{FolderFrame, read_frame};
+use bevheight::frame::Frame;
+use bevheight::geometry::mirror::{mirror_calibration, mirror_image};
+use bevheight::model::BevHeight;
+use burn::tensor::Device;
+
+/// Three held-out synthetic scenes (seed 7) at the embedded model's resolution.
+fn scenes(dir: &Path) -> Vec<FolderFrame> {
+    let data = dir.join("data");
+    let synth = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["synth", "--scenes", "3", "--seed", "7", "--width", "640"])
+        .args(["--height", "360", "--val-fraction", "1.0", "-o"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(synth.status.success());
+    (0..3)
+        .map(|i| read_frame(&data, &format!("{i:06}")).expect("synth frame"))
+        .collect()
+}
+
+fn embedded() -> Detector {
+    Detector::load_static(EMBEDDED_PRESET, EMBEDDED_WEIGHTS, &Device::default()).unwrap()
+}
+
+fn cars(boxes: &[Box3d]) -> Vec<&Box3d> {
+    boxes
+        .iter()
+        .filter(|b| b.class == "car" && b.score > 0.45)
+        .collect()
+}
+
+/// How many of `want` have a box of `got` within 1.5 m (centre, bird's eye view).
+fn matched(want: &[&Box3d], got: &[Box3d]) -> usize {
+    want.iter()
+        .filter(|w| {
+            got.iter().any(|g| {
+                (g.centre[0] - w.centre[0]).hypot(g.centre[1] - w.centre[1]) < 1.5
+                    && g.class == w.class
+            })
+        })
+        .count()
+}
+
+#[test]
+fn the_shipped_model_sees_the_flipped_image_as_the_mirrored_road() {
+    let dir = tempfile::tempdir().unwrap();
+    let detector = embedded();
+    let (mut found, mut total, mut unmirrored_found) = (0, 0, 0);
+    for scene in scenes(dir.path()) {
+        let geometry = detector.geometry(&scene.calibration, 1).unwrap();
+        let real = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+        let mirrored_frame = Frame {
+            image: mirror_image(&scene.frame.image),
+            ..scene.frame.clone()
+        };
+        let mirrored_geometry = detector
+            .geometry(&mirror_calibration(&scene.calibration), 2)
+            .unwrap();
+        let seen = detector
+            .detect(&mirrored_frame, &mirrored_geometry)
+            .unwrap()
+            .boxes;
+        // The mirrored view's boxes, brought back: y and yaw negated.
+        let back: Vec<Box3d> = seen
+            .iter()
+            .map(|b| Box3d {
+                centre: [b.centre[0], -b.centre[1], b.centre[2]],
+                yaw: -b.yaw,
+                ..b.clone()
+            })
+            .collect();
+        let want = cars(&real);
+        total += want.len();
+        found += matched(&want, &back);
+        unmirrored_found += matched(&want, &seen);
+    }
+    println!(
+        "{found} of {total} cars found again in the mirrored view ({unmirrored_found} without mirroring back)"
+    );
+    assert!(total >= 10, "the scenes hold cars: {total}");
+    assert!(found * 10 >= total * 8, "{found} of {total}");
+    assert!(
+        unmirrored_found * 3 < found,
+        "{unmirrored_found} vs {found}"
+    );
+}
+
+#[test]
+fn an_identity_view_averages_to_the_plain_detection() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes(dir.path()).remove(0);
+    let mut detector = embedded();
+    let geometry = detector.geometry(&scene.calibration, 1).unwrap();
+    let plain = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+    detector.set_test_views(vec![TestView::default()]).unwrap();
+    let twice = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+    assert_eq!(plain.len(), twice.len());
+    for (a, b) in plain.iter().zip(&twice) {
+        assert_eq!(a.class, b.class);
+        assert!((a.score - b.score).abs() < 1e-4, "{a:?} {b:?}");
+        assert!((0..3).all(|i| (a.centre[i] - b.centre[i]).abs() < 1e-4));
+        assert!(
+            (a.yaw - b.yaw).abs() < 1e-4
+                || ((a.yaw - b.yaw).abs() - 2.0 * std::f64::consts::PI).abs() < 1e-4
+        );
+    }
+    // The flip changes the boxes, and keeps most cars where they were.
+    detector.set_flip_test(true).unwrap();
+    let flipped = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+    assert_ne!(plain, flipped);
+    let want = cars(&plain);
+    assert!(matched(&want, &flipped) * 10 >= want.len() * 8);
+}
+
+#[test]
+fn a_shifted_view_moves_the_crop_and_keeps_the_cars() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes(dir.path()).remove(1);
+    let mut detector = embedded();
+    let geometry = detector.geometry(&scene.calibration, 1).unwrap();
+    let plain = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+    detector
+        .set_test_views(vec!["shift=0,-8".parse().unwrap()])
+        .unwrap();
+    let shifted = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+    assert_ne!(plain, shifted);
+    let want = cars(&plain);
+    assert!(!want.is_empty());
+    assert!(matched(&want, &shifted) * 10 >= want.len() * 8);
+}
+
+#[test]
+fn the_flip_refuses_a_grid_off_centre_and_names_it() {
+    let mut config = bevheight::model::ModelConfig::preset(EMBEDDED_PRESET).unwrap();
+    config.grid.y = [-30.0, 46.8, 1.2];
+    let device = Device::default();
+    let model = BevHeight::new(&config, &device);
+    let mut detector = Detector::new(config, model, device);
+    let err = detector.set_flip_test(true).unwrap_err();
+    assert!(matches!(err, DetectorError::FlipNeedsSymmetricGrid { .. }));
+    let text = err.to_string();
+    assert!(
+        text.contains("[-30, 46.8]") && text.contains("grid.y"),
+        "{text}"
+    );
+    assert!(detector.test_views().is_empty());
+    detector
+        .set_test_views(vec!["shift=4,0".parse().unwrap()])
+        .expect("a shift needs no symmetric grid");
+}
+
+#[test]
+fn test_views_parse_and_bad_ones_are_named() {
+    let both: TestView = "flip+shift=0,-8".parse().unwrap();
+    assert_eq!(
+        both,
+        TestView {
+            mirror: true,
+            shift: [0, -8]
+        }
+    );
+    assert_eq!("flip".parse::<TestView>().unwrap(), TestView::FLIP);
+    let err = "shift=3".parse::<TestView>().unwrap_err();
+    assert!(err.contains("shift=0,-8"), "{err}");
+    let err = "mirror".parse::<TestView>().unwrap_err();
+    assert!(err.contains("flip"), "{err}");
+    let err = "shift=a,1".parse::<TestView>().unwrap_err();
+    assert!(err.contains("\"a,1\""), "{err}");
+}
+
+#[test]
+fn eval_model_takes_the_flip_test() {
+    let dir = tempfile::tempdir().unwrap();
+    scenes(dir.path());
+    let weights = dir.path().join("embedded.bpk");
+    std::fs::write(&weights, EMBEDDED_WEIGHTS).unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["eval", "model", "--quiet", "--flip-test", "--data"])
+        .arg(dir.path().join("data"))
+        .arg("--weights")
+        .arg(&weights)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(stdout.contains("Car @0.5"), "{stdout}");
+    let bad = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["eval", "model", "--quiet", "--test-view", "turn", "--data"])
+        .arg(dir.path().join("data"))
+        .arg("--weights")
+        .arg(&weights)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("`flip`"));
+}
+
+#[test]
+fn the_demo_runs_single_pass_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["demo", "--scenes", "1", "--single-pass", "-o"])
+        .arg(dir.path().join("demo"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{stdout}");
+    assert!(stdout.contains("in a single pass"), "{stdout}");
+}
