@@ -1,5 +1,6 @@
-//! Test-time views (`--flip-test`, `--test-view`): the mirrored view seen by the shipped model,
-//! the averaging of passes, and the errors of presets the flip cannot serve.
+//! Test-time views (`--flip-test`, `--test-view`) and ensembles (`--ensemble`): the mirrored
+//! view seen by the shipped model, the averaging of passes, and the errors of presets the flip
+//! or an ensemble cannot serve.
 
 use std::path::Path;
 use std::process::Command;
@@ -219,4 +220,36 @@ fn the_demo_runs_single_pass_on_request() {
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(run.status.success(), "{stdout}");
     assert!(stdout.contains("in a single pass"), "{stdout}");
+}
+
+#[test]
+fn an_ensemble_of_the_same_weights_is_the_plain_detection_and_other_presets_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes(dir.path()).remove(2);
+    let weights = dir.path().join("embedded.bpk");
+    std::fs::write(&weights, EMBEDDED_WEIGHTS).unwrap();
+    let mut detector = embedded();
+    let geometry = detector.geometry(&scene.calibration, 1).unwrap();
+    let plain = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+    detector.add_member_package(&weights).unwrap();
+    assert_eq!(detector.networks(), 2);
+    let pair = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+    assert_eq!(plain.len(), pair.len());
+    assert!(
+        plain
+            .iter()
+            .zip(&pair)
+            .all(|(a, b)| (a.score - b.score).abs() < 1e-4
+                && (a.centre[0] - b.centre[0]).abs() < 1e-4)
+    );
+
+    let other = dir.path().join("other.bpk");
+    Detector::load("bevheight_synth_tiny", None, &Device::default())
+        .unwrap()
+        .save_package(&other, "random")
+        .unwrap();
+    let err = detector.add_member_package(&other).unwrap_err();
+    assert!(matches!(err, DetectorError::EnsembleMismatch), "{err}");
+    assert!(err.to_string().contains("same preset"));
+    assert_eq!(detector.networks(), 2);
 }
