@@ -62,6 +62,11 @@ pub struct TrainArgs {
     /// per draw.
     #[arg(long)]
     pub augment: bool,
+    /// Train half the samples mirrored: the image flipped left to right with the mirrored
+    /// calibration, the boxes at (x, −y) with yaw −yaw (exact, like `--flip-test` at test
+    /// time). Needs a preset whose BEV grid is centred on y = 0.
+    #[arg(long)]
+    pub flip: bool,
     /// Keep a part fixed (repeatable): `image-backbone`, `depth-branch` (HeightNet), `fusion`
     /// (BEVHeight++ DHFusion) or `bev-head`. Multi-stage training: train, then `--init` the
     /// previous stage's `model.bpk` with the trained parts frozen.
@@ -147,6 +152,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         max_steps: args.max_steps,
         progress: !args.quiet,
         augment: args.augment,
+        flip: args.flip,
         freeze: args.freeze.clone(),
         code_weights,
         stream: args.stream,

@@ -247,20 +247,12 @@ impl Detector {
     /// [`DetectorError::FlipNeedsSymmetricGrid`] for a mirrored view when the preset's grid
     /// is not centred on `y = 0` (the mirrored view would cover other ground).
     pub fn set_test_views(&mut self, views: Vec<TestView>) -> Result<(), DetectorError> {
-        if views.iter().any(|v| v.mirror) {
-            let y = self.config.geometry_config().grid.y;
-            let decode = &self.config.decode;
-            let cell = decode.out_size_factor as f64 * f64::from(decode.voxel_size[1]);
-            let rows = ((y.upper - y.lower) / cell).round() as usize;
-            let symmetric = (y.lower + y.upper).abs() <= 1e-6 * y.upper.abs().max(1.0)
-                && decode.is_symmetric_in_y(rows);
-            if !symmetric {
-                return Err(DetectorError::FlipNeedsSymmetricGrid {
-                    lower: y.lower,
-                    upper: y.upper,
-                    pc_range_y: decode.pc_range[1],
-                });
-            }
+        if views.iter().any(|v| v.mirror) && !self.config.is_symmetric_in_y() {
+            return Err(DetectorError::FlipNeedsSymmetricGrid {
+                lower: self.config.grid.y[0],
+                upper: self.config.grid.y[1],
+                pc_range_y: self.config.decode.pc_range[1],
+            });
         }
         self.test_views = views;
         Ok(())

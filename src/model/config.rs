@@ -450,6 +450,17 @@ impl DecodeConfig {
     }
 }
 
+impl ModelConfig {
+    /// True when the BEV grid and the head grid are centred on `y = 0`, so that the mirrored
+    /// road (`y → −y`) covers the same cells: what test-time and training flips need.
+    pub fn is_symmetric_in_y(&self) -> bool {
+        let [lower, upper, _] = self.grid.y;
+        let cell = self.decode.out_size_factor as f64 * f64::from(self.decode.voxel_size[1]);
+        let rows = ((upper - lower) / cell).round() as usize;
+        (lower + upper).abs() <= 1e-6 * upper.abs().max(1.0) && self.decode.is_symmetric_in_y(rows)
+    }
+}
+
 /// The shipped presets: (name, YAML text) of every `config/models/*.yaml`.
 pub const PRESETS: [(&str, &str); 18] = [
     (

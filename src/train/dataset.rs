@@ -395,3 +395,75 @@ pub fn augment(
     )
     .map_err(|m| data_err(format!("augmented camera ({aug:?}): {m}")))
 }
+
+/// Whether sample `slot` of step `step` is trained mirrored (`train --flip`): probability ½,
+/// drawn from `(seed, step, slot)` independently of [`augmentation_draw`].
+pub fn flip_draw(seed: u64, step: usize, slot: usize) -> bool {
+    let key = (seed ^ 0xF11F_F11F_F11F_F11F)
+        .wrapping_mul(0xD134_2543_DE82_EF95)
+        .wrapping_add((step as u64) << 20)
+        .wrapping_add(slot as u64);
+    rand::Rng::random::<f64>(&mut StdRng::seed_from_u64(key)) < 0.5
+}
+
+/// The sample seen in the mirror (`train --flip`): the image flipped left to right with the
+/// mirrored calibration ([`crate::geometry::mirror`]), boxes at `(x, −y)` with yaw `−yaw`, the
+/// targets rebuilt from them and the height map flipped. An exact new sample of the mirrored
+/// road; its raw frame is the mirrored one, so [`augment`] can follow.
+///
+/// # Errors
+/// When the sample kept no raw image or the mirrored camera cannot be used by the preset's
+/// geometry.
+pub fn mirror_sample(
+    sample: &Sample,
+    cfg: &ModelConfig,
+    targets: &TargetConfig,
+    device: &Device,
+) -> Result<Sample, TrainError> {
+    let data_err = |message: String| TrainError::Data {
+        path: Path::new(&sample.id).to_path_buf(),
+        message,
+    };
+    let raw = sample
+        .raw
+        .as_ref()
+        .ok_or_else(|| data_err("mirroring needs the raw image: load with keep_raw".into()))?;
+    let image = crate::geometry::mirror::mirror_image(&raw.image);
+    let calib = crate::geometry::mirror::mirror_calibration(&raw.calib);
+    let boxes: Vec<GtBox> = sample
+        .boxes
+        .iter()
+        .map(|b| {
+            let mut m = b.clone();
+            m.bbox[1] = -m.bbox[1];
+            m.bbox[6] = -m.bbox[6];
+            m.bbox[8] = -m.bbox[8];
+            m
+        })
+        .collect();
+    let heights = raw.heights.as_ref().map(|map| {
+        let last = f64::from(map.width) - 1.0;
+        map.resampled(map.width, map.height, |x, y| {
+            (last - f64::from(x), f64::from(y))
+        })
+    });
+    let task_targets = build_targets(&boxes, targets);
+    let mut mirrored = sample_from(
+        &sample.id,
+        &image,
+        &calib,
+        boxes,
+        task_targets,
+        heights.as_ref().map(|m| (m, raw.height_rule)),
+        cfg,
+        device,
+    )
+    .map_err(|m| data_err(format!("mirrored camera: {m}")))?;
+    mirrored.raw = Some(Arc::new(RawFrame {
+        image,
+        calib,
+        heights,
+        height_rule: raw.height_rule,
+    }));
+    Ok(mirrored)
+}

@@ -27,7 +27,8 @@ use super::TrainError;
 use super::checkpoint::{self, RunState};
 use super::clip::clip_global_norm;
 use super::dataset::{
-    Sample, Split, augment, augmentation_draw, list_ids, load_sample, load_sample_keep_raw,
+    Sample, Split, augment, augmentation_draw, flip_draw, list_ids, load_sample,
+    load_sample_keep_raw, mirror_sample,
 };
 use super::ema::WeightEma;
 use super::height_labels::HeightRule;
@@ -75,6 +76,9 @@ pub struct TrainOptions {
     /// The official intrinsic/extrinsic augmentation (spec §4.6) on each sample with
     /// probability ½, drawn per (seed, step, batch slot).
     pub augment: bool,
+    /// Train half the samples mirrored (drawn per seed, step and batch slot): the image
+    /// flipped with the mirrored calibration and the boxes mirrored ([`mirror_sample`]).
+    pub flip: bool,
     /// Parts of the network kept fixed (multi-stage training: see [`FreezePart`]).
     pub freeze: Vec<FreezePart>,
     /// Weights of the ten regression channels `[reg(2), z, dim(3), rot(2), vel(2)]` in the box
@@ -170,6 +174,7 @@ impl Default for TrainOptions {
             max_steps: None,
             progress: true,
             augment: false,
+            flip: false,
             freeze: Vec::new(),
             code_weights: None,
             stream: false,
@@ -485,7 +490,7 @@ enum Frames {
 
 impl Frames {
     /// The frames of `opts.split` under `data`, held or streamed as `opts.stream` says; raw
-    /// images are kept for `opts.augment`.
+    /// images are kept for `opts.augment` and `opts.flip`.
     fn open(
         data: &Path,
         cfg: &ModelConfig,
@@ -512,7 +517,7 @@ impl Frames {
             opts.split,
             device,
             opts.progress,
-            opts.augment,
+            opts.augment || opts.flip,
         )?;
         Ok(Self::Held(samples))
     }
@@ -645,6 +650,13 @@ pub fn train(
             "--batch-size and --epochs must be at least 1".into(),
         ));
     }
+    if opts.flip && !cfg.is_symmetric_in_y() {
+        return Err(TrainError::Config(format!(
+            "--flip needs a BEV grid centred on y = 0, but grid.y is {:?} (decode.pc_range y {}): \
+             centre both on 0 or train without --flip",
+            cfg.grid.y, cfg.decode.pc_range[1]
+        )));
+    }
     let mut tcfg = TargetConfig::from_model(cfg)?;
     if let Some(weights) = opts.code_weights {
         if let Some(bad) = weights.iter().find(|w| !w.is_finite() || **w < 0.0) {
@@ -739,10 +751,15 @@ pub fn train(
             }
             let t0 = Instant::now();
             let batch = frames
-                .batch(chunk, cfg, &tcfg, opts.augment, &device)?
+                .batch(chunk, cfg, &tcfg, opts.augment || opts.flip, &device)?
                 .into_iter()
                 .enumerate()
                 .map(|(slot, sample)| {
+                    let sample = if opts.flip && flip_draw(opts.seed, step, slot) {
+                        Cow::Owned(mirror_sample(&sample, cfg, &tcfg, &device)?)
+                    } else {
+                        sample
+                    };
                     let draw = opts
                         .augment
                         .then(|| augmentation_draw(opts.seed, step, slot))

@@ -322,6 +322,85 @@ fn augmented_samples_keep_targets_and_rebuild_the_camera() {
 }
 
 #[test]
+fn mirrored_samples_flip_the_image_the_boxes_and_the_targets() {
+    use bevheight::train::TargetConfig;
+    use bevheight::train::dataset::{flip_draw, load_sample, load_sample_keep_raw, mirror_sample};
+    let dir = tempfile::tempdir().expect("tempdir");
+    synth(dir.path(), 1, 23);
+    // At 640×352 the input is the image's bottom rows at scale 1, so its flip is exact.
+    let cfg = ModelConfig::preset("bevheight_synth_tiny_640").expect("640 preset");
+    let tcfg = TargetConfig::from_model(&cfg).expect("targets");
+    let device = burn::tensor::Device::flex();
+    let plain = load_sample(dir.path(), "000000", &cfg, &tcfg, &device).expect("sample");
+    let err = mirror_sample(&plain, &cfg, &tcfg, &device).expect_err("no raw image");
+    assert!(err.to_string().contains("raw image"), "{err}");
+    let sample = load_sample_keep_raw(dir.path(), "000000", &cfg, &tcfg, &device).expect("raw");
+    let mirrored = mirror_sample(&sample, &cfg, &tcfg, &device).expect("mirrored");
+    // The network input is the flipped input.
+    let (h, w) = (cfg.input.height, cfg.input.width);
+    let mut diff = 0.0f64;
+    for c in 0..3 {
+        for row in 0..h {
+            for col in 0..w {
+                let a = sample.image[(c * h + row) * w + col];
+                let b = mirrored.image[(c * h + row) * w + (w - 1 - col)];
+                diff += f64::from((a - b).abs());
+            }
+        }
+    }
+    let mean = diff / sample.image.len() as f64;
+    assert!(mean < 1e-6, "mean |Δ| against the flipped input {mean}");
+    // Boxes at (x, −y) with yaw −yaw; the car heatmap is the original with its rows reversed.
+    assert!(!sample.boxes.is_empty());
+    for (a, b) in sample.boxes.iter().zip(&mirrored.boxes) {
+        assert_eq!(
+            (b.bbox[0], b.bbox[1], b.bbox[6]),
+            (a.bbox[0], -a.bbox[1], -a.bbox[6])
+        );
+    }
+    let (real, seen) = (&sample.targets[0].heatmap, &mirrored.targets[0].heatmap);
+    let side = ((real.len() / sample.targets[0].num_classes) as f64).sqrt() as usize;
+    let cells = real.len();
+    let same = (0..cells)
+        .filter(|&i| {
+            let (plane, row, col) = (i / (side * side), (i / side) % side, i % side);
+            let j = plane * side * side + (side - 1 - row) * side + col;
+            (real[i] - seen[j]).abs() < 1e-6
+        })
+        .count();
+    assert!(real.contains(&1.0), "the scene has car peaks");
+    assert!(
+        same * 1000 >= cells * 995,
+        "{same} of {cells} heatmap cells mirror"
+    );
+    assert_ne!(mirrored.mlp_input, sample.mlp_input);
+    // Twice mirrored is the sample again.
+    let back = mirror_sample(&mirrored, &cfg, &tcfg, &device).expect("back");
+    assert_eq!(back.targets, sample.targets);
+    // Half the draws flip.
+    let flips = (0..4000).filter(|&s| flip_draw(5, s, s % 5)).count();
+    assert!((1850..2150).contains(&flips), "{flips} of 4000 flipped");
+}
+
+#[test]
+fn training_with_flips_runs_and_refuses_a_grid_off_centre() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let data = dir.path().join("data");
+    synth(&data, 3, 25);
+    let mut opts = options(1, 3);
+    opts.flip = true;
+    let report = train(&tiny(), &data, &opts).expect("flip run");
+    assert!(report.steps.iter().all(|s| s.loss.is_finite()));
+    let mut off = tiny();
+    off.grid.y = [-30.0, 46.8, 1.2];
+    let err = train(&off, &data, &opts).expect_err("off-centre grid");
+    assert!(
+        err.to_string().contains("--flip") && err.to_string().contains("grid.y"),
+        "{err}"
+    );
+}
+
+#[test]
 fn bevheight_plus_samples_carry_both_lifts_and_overfit_five_scenes() {
     use bevheight::train::TargetConfig;
     use bevheight::train::dataset::{augment, load_sample, load_sample_keep_raw};
