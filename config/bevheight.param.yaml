@@ -8,6 +8,7 @@
       preset: bevheight_r50_dair_102_128x128   # shipped name or a preset YAML path
       weights: models/bevheight_r50_dair.bpk   # .bpk package, official .safetensors or .ckpt
       backend: flex                            # flex (CPU); wgpu / cuda when built with them
+      test_views: []   # extra passes per frame, averaged: e.g. [flip, "shift=0,-8", "flip+shift=0,-8"] (one network pass each)
     road_frame: road              # boxes are published in this frame; TF lookups road ← camera
     camera_frame: ""              # camera optical frame; empty = the image header's frame_id
     score_threshold: 0.3
