@@ -68,6 +68,8 @@ pub enum BenchCommand {
     },
     /// Ingest latency and delivered rate of 1080p frames from rclpy into the node.
     RosIngest(super::bench_ros::RosIngestArgs),
+    /// Per-frame detector time of the embedded model in one pass and with test-time views.
+    Detect(super::bench_detect::DetectBenchArgs),
     /// Training-step time (forward, loss, backward, AdamW) of a preset on a DAIR-V2X-I folder,
     /// e.g. the output of `bevheight synth`.
     TrainStep {
@@ -112,6 +114,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             keep,
         } => super::bench_bag::run(size_mb, repetitions, dir, keep),
         BenchCommand::RosIngest(args) => super::bench_ros::run(&args),
+        BenchCommand::Detect(args) => super::bench_detect::run(&args),
         BenchCommand::TrainStep {
             preset,
             data,

@@ -83,7 +83,7 @@ fn scene_config() -> SynthConfig {
 }
 
 /// Writes `n` seeded scenes to `root`, all in the `val` split.
-fn write_heldout(root: &Path, n: usize, seed: u64) -> Result<()> {
+pub(crate) fn write_heldout(root: &Path, n: usize, seed: u64) -> Result<()> {
     let cfg = scene_config();
     writer::create_layout(root)?;
     let mut entries = Vec::with_capacity(n);
@@ -133,16 +133,24 @@ fn draw_first(detector: &Detector, root: &Path, id: &str, out: &Path) -> Result<
 
 /// The test-time views a demo run uses: none with `--single-pass`, the listed ones, or the
 /// embedded default.
-fn demo_views(args: &DemoArgs) -> Result<Vec<TestView>> {
+fn demo_views(args: &DemoArgs) -> Vec<TestView> {
     if args.single_pass {
-        return Ok(Vec::new());
+        Vec::new()
+    } else if !args.test_views.is_empty() {
+        args.test_views.clone()
+    } else {
+        embedded_test_views()
     }
-    if !args.test_views.is_empty() {
-        return Ok(args.test_views.clone());
-    }
+}
+
+/// [`EMBEDDED_TEST_VIEWS`], parsed.
+pub fn embedded_test_views() -> Vec<TestView> {
     EMBEDDED_TEST_VIEWS
         .iter()
-        .map(|v| v.parse().map_err(|e: String| anyhow::anyhow!(e)))
+        .map(|v| {
+            v.parse()
+                .expect("invariant: EMBEDDED_TEST_VIEWS are valid views")
+        })
         .collect()
 }
 
@@ -157,7 +165,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         Some(path) => Detector::load_package(path, &device)?,
         None => Detector::load_static(EMBEDDED_PRESET, EMBEDDED_WEIGHTS, &device)?,
     };
-    detector.set_test_views(demo_views(args)?)?;
+    detector.set_test_views(demo_views(args))?;
     let views = detector.test_views().len();
     let model_name = format!(
         "{}{}",

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 pub mod average;
 pub mod bench;
 pub mod bench_bag;
+pub mod bench_detect;
 pub mod bench_ros;
 pub mod calib;
 pub mod convert;

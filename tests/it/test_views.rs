@@ -253,3 +253,34 @@ fn an_ensemble_of_the_same_weights_is_the_plain_detection_and_other_presets_are_
     assert!(err.to_string().contains("same preset"));
     assert_eq!(detector.networks(), 2);
 }
+
+#[test]
+fn bench_detect_prints_one_pass_flip_and_the_demo_views_side_by_side() {
+    let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["bench", "detect", "--frames", "1", "--iterations", "1"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| case"))
+        .map(|l| l.trim_matches('|').split('|').map(str::trim).collect())
+        .collect();
+    assert_eq!(rows.len(), 3, "{text}");
+    assert_eq!(rows[0][0], "one pass");
+    assert_eq!(rows[1][0], "flip");
+    assert!(rows[2][0].starts_with("demo: flip shift=0,-8"), "{text}");
+    let passes: Vec<&str> = rows.iter().map(|r| r[1]).collect();
+    assert_eq!(passes, ["1", "2", "4"]);
+    assert_eq!(rows[0][7], "1.00");
+    for row in &rows {
+        let total: f64 = row[6].parse().unwrap();
+        let ratio: f64 = row[7].parse().unwrap();
+        assert!(total > 0.0 && ratio > 0.0, "{text}");
+    }
+}
