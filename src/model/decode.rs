@@ -170,27 +170,18 @@ pub fn decode(tasks: &[TaskMaps], cfg: &DecodeConfig) -> Vec<Detection> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
+pub(crate) mod test_maps {
+    //! Hand-made 16×16 head maps for the decoding and view-averaging tests.
 
-    const H: usize = 16;
-    const W: usize = 16;
+    use super::TaskMaps;
 
-    fn cfg() -> DecodeConfig {
-        DecodeConfig {
-            max_num: 500,
-            score_threshold: 0.1,
-            post_center_range: [0.0, -61.2, -10.0, 122.4, 61.2, 10.0],
-            out_size_factor: 4,
-            voxel_size: [0.2, 0.2],
-            pc_range: [0.0, -51.2],
-            min_radius: vec![4.0, 0.175],
-            post_max_size: 83,
-        }
-    }
+    /// Map rows.
+    pub(crate) const H: usize = 16;
+    /// Map columns.
+    pub(crate) const W: usize = 16;
 
     /// Empty maps: every heatmap logit −10 (score 4.5e−5), dims log 1 = 0, rot (0, 1).
-    fn maps(num_classes: usize) -> TaskMaps {
+    pub(crate) fn maps(num_classes: usize) -> TaskMaps {
         let hw = H * W;
         let mut rot = vec![0.0; 2 * hw];
         rot[hw..].fill(1.0);
@@ -207,8 +198,28 @@ mod tests {
         }
     }
 
-    fn set(m: &mut [f32], ch: usize, row: usize, col: usize, v: f32) {
+    /// Sets channel `ch` at (`row`, `col`) of a `[C, H, W]` map.
+    pub(crate) fn set(m: &mut [f32], ch: usize, row: usize, col: usize, v: f32) {
         m[ch * H * W + row * W + col] = v;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_maps::{H, W, maps, set};
+    use super::*;
+
+    fn cfg() -> DecodeConfig {
+        DecodeConfig {
+            max_num: 500,
+            score_threshold: 0.1,
+            post_center_range: [0.0, -61.2, -10.0, 122.4, 61.2, 10.0],
+            out_size_factor: 4,
+            voxel_size: [0.2, 0.2],
+            pc_range: [0.0, -51.2],
+            min_radius: vec![4.0, 0.175],
+            post_max_size: 83,
+        }
     }
 
     #[test]

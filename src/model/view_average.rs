@@ -132,31 +132,7 @@ mod tests {
     use super::*;
     use crate::model::config::DecodeConfig;
     use crate::model::decode::decode_task;
-
-    const H: usize = 16;
-    const W: usize = 16;
-
-    fn set(m: &mut [f32], ch: usize, row: usize, col: usize, v: f32) {
-        m[ch * H * W + row * W + col] = v;
-    }
-
-    /// Empty maps: every heatmap logit −10, dims log 1 = 0, rot (0, 1).
-    fn maps(num_classes: usize) -> TaskMaps {
-        let hw = H * W;
-        let mut rot = vec![0.0; 2 * hw];
-        rot[hw..].fill(1.0);
-        TaskMaps {
-            height: H,
-            width: W,
-            num_classes,
-            heatmap: vec![-10.0; num_classes * hw],
-            reg: vec![0.0; 2 * hw],
-            z: vec![0.0; hw],
-            dim: vec![0.0; 3 * hw],
-            rot,
-            vel: vec![0.0; 2 * hw],
-        }
-    }
+    use crate::model::decode::test_maps::{H, W, maps, set};
 
     /// A head grid of 16 × 0.8 m rows centred on y = 0.
     fn symmetric_cfg() -> DecodeConfig {

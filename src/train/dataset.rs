@@ -64,6 +64,23 @@ pub struct Sample {
     pub height_targets: Option<HeightTargets>,
 }
 
+impl Sample {
+    /// A data error about this sample's frame.
+    fn data_error(&self, message: String) -> TrainError {
+        TrainError::Data {
+            path: Path::new(&self.id).to_path_buf(),
+            message,
+        }
+    }
+
+    /// The kept raw frame, which `purpose` (augmentation, mirroring) rebuilds the sample from.
+    fn raw_frame(&self, purpose: &str) -> Result<&RawFrame, TrainError> {
+        self.raw.as_deref().ok_or_else(|| {
+            self.data_error(format!("{purpose} needs the raw image: load with keep_raw"))
+        })
+    }
+}
+
 /// A frame as read from disk, before preprocessing: what [`augment`] warps.
 #[derive(Debug, Clone)]
 pub struct RawFrame {
@@ -362,14 +379,7 @@ pub fn augment(
     cfg: &ModelConfig,
     device: &Device,
 ) -> Result<Sample, TrainError> {
-    let data_err = |message: String| TrainError::Data {
-        path: Path::new(&sample.id).to_path_buf(),
-        message,
-    };
-    let raw = sample
-        .raw
-        .as_ref()
-        .ok_or_else(|| data_err("augmentation needs the raw image: load with keep_raw".into()))?;
+    let raw = sample.raw_frame("augmentation")?;
     let (img, calib) = (&raw.image, &raw.calib);
     let (image, intrinsics, extrinsics) =
         official_augmentation(img, &calib.intrinsics, &calib.extrinsics, aug);
@@ -393,7 +403,7 @@ pub fn augment(
         cfg,
         device,
     )
-    .map_err(|m| data_err(format!("augmented camera ({aug:?}): {m}")))
+    .map_err(|m| sample.data_error(format!("augmented camera ({aug:?}): {m}")))
 }
 
 /// Whether sample `slot` of step `step` is trained mirrored (`train --flip`): probability ½,
@@ -420,14 +430,7 @@ pub fn mirror_sample(
     targets: &TargetConfig,
     device: &Device,
 ) -> Result<Sample, TrainError> {
-    let data_err = |message: String| TrainError::Data {
-        path: Path::new(&sample.id).to_path_buf(),
-        message,
-    };
-    let raw = sample
-        .raw
-        .as_ref()
-        .ok_or_else(|| data_err("mirroring needs the raw image: load with keep_raw".into()))?;
+    let raw = sample.raw_frame("mirroring")?;
     let image = crate::geometry::mirror::mirror_image(&raw.image);
     let calib = crate::geometry::mirror::mirror_calibration(&raw.calib);
     let boxes: Vec<GtBox> = sample
@@ -458,7 +461,7 @@ pub fn mirror_sample(
         cfg,
         device,
     )
-    .map_err(|m| data_err(format!("mirrored camera: {m}")))?;
+    .map_err(|m| sample.data_error(format!("mirrored camera: {m}")))?;
     mirrored.raw = Some(Arc::new(RawFrame {
         image,
         calib,
