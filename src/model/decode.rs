@@ -174,6 +174,22 @@ pub(crate) mod test_maps {
     //! Hand-made 16×16 head maps for the decoding and view-averaging tests.
 
     use super::TaskMaps;
+    use crate::model::config::DecodeConfig;
+
+    /// The official decoding settings over a grid starting at `y_min` (0.2 m voxels, head
+    /// stride 4: 0.8 m per map cell).
+    pub(crate) fn decode_config(y_min: f32) -> DecodeConfig {
+        DecodeConfig {
+            max_num: 500,
+            score_threshold: 0.1,
+            post_center_range: [0.0, -61.2, -10.0, 122.4, 61.2, 10.0],
+            out_size_factor: 4,
+            voxel_size: [0.2, 0.2],
+            pc_range: [0.0, y_min],
+            min_radius: vec![4.0, 0.175],
+            post_max_size: 83,
+        }
+    }
 
     /// Map rows.
     pub(crate) const H: usize = 16;
@@ -206,20 +222,11 @@ pub(crate) mod test_maps {
 
 #[cfg(test)]
 mod tests {
-    use super::test_maps::{H, W, maps, set};
+    use super::test_maps::{H, W, decode_config, maps, set};
     use super::*;
 
     fn cfg() -> DecodeConfig {
-        DecodeConfig {
-            max_num: 500,
-            score_threshold: 0.1,
-            post_center_range: [0.0, -61.2, -10.0, 122.4, 61.2, 10.0],
-            out_size_factor: 4,
-            voxel_size: [0.2, 0.2],
-            pc_range: [0.0, -51.2],
-            min_radius: vec![4.0, 0.175],
-            post_max_size: 83,
-        }
+        decode_config(-51.2)
     }
 
     #[test]

@@ -132,20 +132,11 @@ mod tests {
     use super::*;
     use crate::model::config::DecodeConfig;
     use crate::model::decode::decode_task;
-    use crate::model::decode::test_maps::{H, W, maps, set};
+    use crate::model::decode::test_maps::{H, W, decode_config, maps, set};
 
     /// A head grid of 16 × 0.8 m rows centred on y = 0.
     fn symmetric_cfg() -> DecodeConfig {
-        DecodeConfig {
-            max_num: 500,
-            score_threshold: 0.1,
-            post_center_range: [0.0, -61.2, -10.0, 122.4, 61.2, 10.0],
-            out_size_factor: 4,
-            voxel_size: [0.2, 0.2],
-            pc_range: [0.0, -(H as f32) * 0.8 / 2.0],
-            min_radius: vec![4.0, 0.175],
-            post_max_size: 83,
-        }
+        decode_config(-(H as f32) * 0.8 / 2.0)
     }
 
     #[test]

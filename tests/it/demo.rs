@@ -99,13 +99,7 @@ fn demo_runs_with_no_arguments_but_an_output_folder() {
 fn eval_model_scores_a_folder_clean_and_perturbed() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    let synth = bin()
-        .args(["synth", "--scenes", "3", "--seed", "7", "--width", "640"])
-        .args(["--height", "360", "--val-fraction", "1.0", "-o"])
-        .arg(&data)
-        .output()
-        .unwrap();
-    assert!(synth.status.success());
+    crate::support::synth_heldout(&data, 3);
     let weights = dir.path().join("embedded.bpk");
     std::fs::write(&weights, EMBEDDED_WEIGHTS).unwrap();
     let json = dir.path().join("runs.json");

@@ -57,3 +57,27 @@ pub fn rewrite_safetensors(
         .collect();
     safetensors::serialize_to_file(views, None, out).expect("write");
 }
+
+/// Writes `scenes` held-out synthetic scenes (seed 7, the demo's 640×360, all in `val`) to
+/// `out` with the `bevheight synth` binary.
+pub fn synth_heldout(out: &Path, scenes: usize) {
+    let synth = std::process::Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args([
+            "synth",
+            "--scenes",
+            &scenes.to_string(),
+            "--seed",
+            "7",
+            "--width",
+            "640",
+        ])
+        .args(["--height", "360", "--val-fraction", "1.0", "-o"])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        synth.status.success(),
+        "{}",
+        String::from_utf8_lossy(&synth.stderr)
+    );
+}

@@ -16,13 +16,7 @@ use burn::tensor::Device;
 /// Three held-out synthetic scenes (seed 7) at the embedded model's resolution.
 fn scenes(dir: &Path) -> Vec<FolderFrame> {
     let data = dir.join("data");
-    let synth = Command::new(env!("CARGO_BIN_EXE_bevheight"))
-        .args(["synth", "--scenes", "3", "--seed", "7", "--width", "640"])
-        .args(["--height", "360", "--val-fraction", "1.0", "-o"])
-        .arg(&data)
-        .output()
-        .unwrap();
-    assert!(synth.status.success());
+    crate::support::synth_heldout(&data, 3);
     (0..3)
         .map(|i| read_frame(&data, &format!("{i:06}")).expect("synth frame"))
         .collect()
