@@ -7,7 +7,10 @@ Two reports over the ground-truth cars:
 1. nearest car detection (score > 0.45) by range, and the yaw error of those within 1 m;
 2. best 3D IoU car detection (score > 0.3, centre within 4 m; cars occluded 0-1) by range from
    the camera: the share at IoU >= 0.5, and the share if one error were removed (yaw, radial
-   error along the camera ray, the whole centre, z, dimensions), with the median errors.
+   error along the camera ray, the whole centre, z, dimensions), with the median errors;
+3. the yaw error of those detections (mod pi, signed) by the angle the camera sees the car
+   from (its heading relative to the camera ray): a bias there would be a frame mistake, a
+   spread at +-90 deg (side-on cars) a limit of the image evidence.
 """
 import collections
 import json
@@ -140,6 +143,7 @@ for fid, boxes in pred.items():
         off = np.array(p[:2]) - np.array(gt[:2])
         radial = float(off @ ray)
         dyaw = (p[6] - gt[6]) % math.pi
+        azimuth = math.atan2(ray[1], ray[0])
         rows.append((dist, {
             "iou": iou3d(gt, p),
             "yaw": iou3d(gt, p[:6] + gt[6:]),
@@ -150,6 +154,8 @@ for fid, boxes in pred.items():
             "e_radial": radial,
             "e_tangential": float(off @ np.array([-ray[1], ray[0]])),
             "e_yaw": min(dyaw, math.pi - dyaw),
+            "e_yaw_signed": dyaw if dyaw <= math.pi / 2 else dyaw - math.pi,
+            "observed": (gt[6] - azimuth + math.pi / 2) % math.pi - math.pi / 2,
         }))
 print("\nbest-IoU car detection (score > 0.3) per ground-truth car (occluded 0-1), "
       "share at IoU >= 0.5 as is and with one error removed:")
@@ -169,3 +175,13 @@ for lo, hi in ((0, 20), (20, 40), (40, 60), (60, 200)):
           + ", ".join(f"{k} {share(k):.2f}" for k in ("yaw", "radial", "centre", "z", "dims")))
     print(f"   median |radial| {med('e_radial'):.2f} m (bias {med('e_radial', float):+.2f}), "
           f"|tangential| {med('e_tangential'):.2f} m, yaw {med('e_yaw'):.3f} rad")
+
+print("\nyaw error (mod pi) of those detections by the car's heading relative to the camera ray:")
+found = [m for _, m in rows if m]
+for lo in range(-90, 90, 30):
+    s = [m for m in found if lo <= math.degrees(m["observed"]) < lo + 30]
+    if s:
+        print(f"heading {lo:+4d}..{lo + 30:+3d} deg: n={len(s):5d} "
+              f"median |yaw| {st.median(m['e_yaw'] for m in s):.3f} rad, "
+              f"signed {st.median(m['e_yaw_signed'] for m in s):+.3f}, "
+              f"IoU >= 0.5 {sum(m['iou'] >= 0.5 for m in s) / len(s):.2f}")
