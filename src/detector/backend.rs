@@ -30,6 +30,16 @@ pub enum BackendError {
         "backend `{0}` is not built into this binary: rebuild with `--features {0}`, or use `flex`"
     )]
     NotBuilt(&'static str),
+    /// The backend is built, but its device failed a first computation (no adapter, no driver).
+    #[error("backend `{backend}`: the device failed a first computation ({reason}); {hint}")]
+    Unavailable {
+        /// The backend's name.
+        backend: &'static str,
+        /// What went wrong, as far as the backend said.
+        reason: String,
+        /// How to choose another device.
+        hint: &'static str,
+    },
 }
 
 impl Backend {
@@ -42,21 +52,67 @@ impl Backend {
         }
     }
 
-    /// The device to run on.
+    /// The device to run on, checked with one small computation so that a missing GPU is an
+    /// error here rather than a panic on the first frame. wgpu takes the first discrete GPU
+    /// unless `CUBECL_WGPU_DEFAULT_DEVICE` names another adapter (e.g. `IntegratedGpu(0)`):
+    /// its own default falls back to a software rasterizer (llvmpipe) on a machine without one.
     ///
     /// # Errors
-    /// [`BackendError::NotBuilt`] when the cargo feature is off.
+    /// [`BackendError::NotBuilt`] when the cargo feature is off, [`BackendError::Unavailable`]
+    /// when the device cannot compute.
     pub fn device(self) -> Result<Device, BackendError> {
         match self {
             Self::Flex => Ok(Device::flex()),
             #[cfg(feature = "wgpu")]
-            Self::Wgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
+            Self::Wgpu => {
+                let kind = if std::env::var_os("CUBECL_WGPU_DEFAULT_DEVICE").is_some() {
+                    burn::tensor::DeviceKind::DefaultDevice
+                } else {
+                    burn::tensor::DeviceKind::DiscreteGpu(0)
+                };
+                probe(
+                    self,
+                    Device::wgpu(kind),
+                    "choose the adapter with CUBECL_WGPU_DEFAULT_DEVICE (e.g. DiscreteGpu(1), \
+                     IntegratedGpu(0)), or use `--backend flex`",
+                )
+            }
             #[cfg(feature = "cuda")]
-            Self::Cuda => Ok(Device::cuda(0)),
+            Self::Cuda => probe(
+                self,
+                Device::cuda(0),
+                "check the NVIDIA driver, or use `--backend flex`",
+            ),
             #[allow(unreachable_patterns)]
             other => Err(BackendError::NotBuilt(other.name())),
         }
     }
+}
+
+/// Sums a one-element tensor on `device`: GPU runtimes report a missing adapter or driver by
+/// panicking on their device thread, which reaches the caller as a panic here.
+#[cfg(any(feature = "wgpu", feature = "cuda"))]
+fn probe(backend: Backend, device: Device, hint: &'static str) -> Result<Device, BackendError> {
+    let sum = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        burn::tensor::Tensor::<1>::ones([1], &device)
+            .sum()
+            .into_scalar::<f32>()
+    }));
+    let reason = match sum {
+        Ok(v) if v == 1.0 => return Ok(device),
+        Ok(v) => format!("the sum of one 1.0 came back as {v}"),
+        Err(panic) => panic
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+            .map(|m| format!("{m}; the runtime's own message is above"))
+            .unwrap_or_else(|| "it panicked; the runtime's message is above".into()),
+    };
+    Err(BackendError::Unavailable {
+        backend: backend.name(),
+        reason,
+        hint,
+    })
 }
 
 impl FromStr for Backend {
