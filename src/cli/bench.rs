@@ -9,6 +9,7 @@ use anyhow::{Context, bail};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 
 use crate::calib::{Calibration, CameraPose, Extrinsics, Intrinsics};
+use crate::detector::Backend;
 use crate::geometry::{
     Axis, BevGrid, BinSpec, Frustum, Geometry, ImageTransform, LiftCamera, LiftKind, build_table,
 };
@@ -34,8 +35,9 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 30)]
         iterations: usize,
     },
-    /// Per-stage forward time of the BEVHeight network (random weights, batch 1) on the burn
-    /// flex CPU backend; threads follow `RAYON_NUM_THREADS` (default: all cores).
+    /// Per-stage forward time of the BEVHeight network (random weights, batch 1) on each
+    /// backend asked for (flex CPU by default); flex's threads follow `RAYON_NUM_THREADS`
+    /// (default: all cores).
     Model {
         /// Cases, comma-separated or repeated: a shipped preset name (`config/models/*.yaml`)
         /// or a preset YAML path, with an optional `@HxW` network input size (multiples of 32,
@@ -49,6 +51,10 @@ pub enum BenchCommand {
         /// Untimed forward passes per case before timing.
         #[arg(long, default_value_t = 1)]
         warmup: usize,
+        /// Backends, comma-separated or repeated: flex (CPU), or wgpu / cuda when built with
+        /// that feature; every case runs on each, one row per case and backend.
+        #[arg(long = "backend", value_delimiter = ',', default_value = "flex")]
+        backends: Vec<Backend>,
     },
     /// Bag read throughput (MB/s, messages/s) for MCAP and sqlite3, with the rosbags Python
     /// reader timed on the same bags (scripts/bench_rosbags_read.py).
@@ -99,12 +105,17 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             presets,
             iterations,
             warmup,
+            backends,
         } => {
             let cases = presets
                 .iter()
                 .map(|p| model_case(p))
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            bench_model(&cases, iterations.max(1), warmup);
+            let devices = backends
+                .iter()
+                .map(|b| Ok((*b, b.device()?)))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            bench_model(&cases, &devices, iterations.max(1), warmup);
             Ok(ExitCode::SUCCESS)
         }
         BenchCommand::Bag {
@@ -233,55 +244,71 @@ fn timed_forward(
     ms
 }
 
-fn bench_model(cases: &[(String, ModelConfig)], iterations: usize, warmup: usize) {
-    let device = Device::flex();
+fn bench_model(
+    cases: &[(String, ModelConfig)],
+    devices: &[(Backend, Device)],
+    iterations: usize,
+    warmup: usize,
+) {
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| {
         std::thread::available_parallelism()
             .map(|n| format!("{n} (all cores)"))
             .unwrap_or_else(|_| "?".into())
     });
-    println!("bench model: BEVHeight forward, burn flex CPU backend, batch 1, random weights");
-    println!("threads: {threads}; {warmup} warm-up + {iterations} timed runs per case; median ms");
+    let names: Vec<&str> = devices.iter().map(|(b, _)| b.name()).collect();
+    println!(
+        "bench model: BEVHeight forward, burn backends {}, batch 1, random weights",
+        names.join(", ")
+    );
+    println!(
+        "flex threads: {threads}; {warmup} warm-up + {iterations} timed runs per case; median ms"
+    );
     println!("each stage ends by reading a scalar of its outputs to the host\n");
     let calib = roadside_calibration();
-    print!("| case |");
+    print!("| case | backend |");
     MODEL_STAGES.iter().for_each(|s| print!(" {s} |"));
     println!();
-    println!("|---|{}", "---:|".repeat(MODEL_STAGES.len()));
+    println!("|---|---|{}", "---:|".repeat(MODEL_STAGES.len()));
     let mut notes = Vec::new();
     for (label, cfg) in cases {
-        let model = BevHeight::new(cfg, &device);
         let geo = Geometry::build(&calib, &cfg.geometry_config(), 0)
             .expect("invariant: validated preset has a valid lift geometry");
-        let pools: Vec<PoolIndex> = geo
-            .tables
-            .iter()
-            .map(|t| PoolIndex::new(t, &device))
-            .collect();
-        let mlp: Tensor<2> =
-            Tensor::from_data(TensorData::new(geo.mlp_input.to_vec(), [1, 27]), &device);
-        let img: Tensor<4> = Tensor::random(
-            [1, 3, cfg.input.height, cfg.input.width],
-            Distribution::Normal(0.0, 1.0),
-            &device,
-        );
-        for _ in 0..warmup {
-            timed_forward(&model, cfg, &img, &mlp, &pools);
+        let mut lift_counts = (0, 0);
+        for (backend, device) in devices {
+            let model = BevHeight::new(cfg, device);
+            let pools: Vec<PoolIndex> = geo
+                .tables
+                .iter()
+                .map(|t| PoolIndex::new(t, device))
+                .collect();
+            let mlp: Tensor<2> =
+                Tensor::from_data(TensorData::new(geo.mlp_input.to_vec(), [1, 27]), device);
+            let img: Tensor<4> = Tensor::random(
+                [1, 3, cfg.input.height, cfg.input.width],
+                Distribution::Normal(0.0, 1.0),
+                device,
+            );
+            for _ in 0..warmup {
+                timed_forward(&model, cfg, &img, &mlp, &pools);
+            }
+            let runs: Vec<[f64; 7]> = (0..iterations)
+                .map(|_| timed_forward(&model, cfg, &img, &mlp, &pools))
+                .collect();
+            print!("| {label} | {backend} |");
+            for i in 0..MODEL_STAGES.len() {
+                let (median, _, _) = percentiles(runs.iter().map(|r| r[i]).collect());
+                print!(" {median:.1} |");
+            }
+            println!();
+            lift_counts = (
+                pools.iter().map(|p| p.num_points).sum::<usize>(),
+                pools.iter().map(|p| p.num_pairs).sum::<usize>(),
+            );
         }
-        let runs: Vec<[f64; 7]> = (0..iterations)
-            .map(|_| timed_forward(&model, cfg, &img, &mlp, &pools))
-            .collect();
-        print!("| {label} |");
-        for i in 0..MODEL_STAGES.len() {
-            let (median, _, _) = percentiles(runs.iter().map(|r| r[i]).collect());
-            print!(" {median:.1} |");
-        }
-        println!();
         notes.push(format!(
             "{label}: {} kept lift points in {} (cell, pixel) pairs; lift table + pool index \
              built once per calibration, untimed above",
-            pools.iter().map(|p| p.num_points).sum::<usize>(),
-            pools.iter().map(|p| p.num_pairs).sum::<usize>()
+            lift_counts.0, lift_counts.1
         ));
     }
     println!();

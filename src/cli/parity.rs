@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 
+use crate::detector::Backend;
 use crate::parity::{ParityInputs, run as run_parity};
 
 /// Arguments of `bevheight parity`.
@@ -23,6 +24,9 @@ pub struct ParityArgs {
     /// Safetensors file with `img_input` (default: the golden file).
     #[arg(long)]
     pub input: Option<PathBuf>,
+    /// Compute backend: flex (CPU), or wgpu / cuda when built with that feature.
+    #[arg(long, default_value = "flex")]
+    pub backend: Backend,
 }
 
 /// Runs the job.
@@ -35,6 +39,7 @@ pub fn run(args: &ParityArgs) -> Result<ExitCode> {
         meta: args.meta.clone(),
         weights: args.weights.clone(),
         input: args.input.clone(),
+        backend: args.backend,
     })?;
     report.print();
     Ok(if report.passed() {

@@ -60,6 +60,9 @@ pub struct ParityInputs {
     pub weights: PathBuf,
     /// The network input (`img_input`); `None` looks in the golden file.
     pub input: Option<PathBuf>,
+    /// Where the network runs: the golden is the official CPU run, so a GPU backend here
+    /// checks that backend against it.
+    pub backend: crate::detector::Backend,
 }
 
 /// Everything measured.
@@ -248,7 +251,7 @@ fn geom_points_row(
 /// On unreadable inputs or weights that do not fit the config (not on numeric differences:
 /// those are [`ParityReport::problems`]).
 pub fn run(inputs: &ParityInputs) -> Result<ParityReport> {
-    let device = Device::flex();
+    let device = inputs.backend.device()?;
     let gfile = inputs.golden.as_path();
     let meta_text = std::fs::read_to_string(&inputs.meta)
         .with_context(|| format!("reading {}", inputs.meta.display()))?;

@@ -92,3 +92,61 @@ fn bench_geometry_prints_a_table() {
     );
     assert!(text.contains("202 d + 80 h bins"), "{text}");
 }
+
+#[test]
+fn bench_model_prints_a_row_per_case_and_backend() {
+    let out = bin()
+        .args([
+            "bench",
+            "model",
+            "--preset",
+            "bevheight_synth_tiny",
+            "--preset",
+            "bevheight_synth_tiny@64x96",
+            "--backend",
+            "flex,cpu",
+            "--iterations",
+            "1",
+            "--warmup",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| case"))
+        .map(|l| l.trim_matches('|').split('|').map(str::trim).collect())
+        .collect();
+    assert_eq!(rows.len(), 4, "two cases × two backends: {text}");
+    assert!(
+        rows.iter().all(|r| r[1] == "flex" && r.len() == 9),
+        "{text}"
+    );
+    assert!(rows[2][0].contains("64x96"), "{text}");
+    assert_eq!(text.matches("kept lift points").count(), 2, "{text}");
+    for row in &rows {
+        let total: f64 = row[8].parse().unwrap();
+        assert!(total > 0.0, "{text}");
+    }
+}
+
+#[cfg(not(feature = "cuda"))]
+#[test]
+fn bench_model_on_a_backend_not_built_names_the_feature() {
+    let out = bin()
+        .args([
+            "bench",
+            "model",
+            "--preset",
+            "bevheight_synth_tiny",
+            "--backend",
+            "cuda",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--features cuda"), "{err}");
+}

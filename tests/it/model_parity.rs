@@ -67,6 +67,24 @@ fn row<'a>(stdout: &'a str, name: &str) -> &'a str {
         .unwrap_or_else(|| panic!("no row `{name}` in the parity table"))
 }
 
+#[cfg(not(feature = "cuda"))]
+#[test]
+fn parity_on_a_backend_not_built_names_the_feature() {
+    let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["parity", "--golden"])
+        .arg(golden("bevheight_golden.safetensors"))
+        .arg("--meta")
+        .arg(golden("bevheight_meta.json"))
+        .arg("--weights")
+        .arg(golden("bevheight_state_dict.safetensors"))
+        .args(["--backend", "cuda"])
+        .output()
+        .expect("run bevheight parity");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--features cuda"), "{err}");
+}
+
 #[test]
 fn golden_parity_command_passes_with_the_official_weights() {
     for weights in ["bevheight.ckpt", "bevheight_state_dict.safetensors"] {

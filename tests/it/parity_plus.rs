@@ -23,6 +23,7 @@ fn inputs(model: &str) -> ParityInputs {
         meta: fixture(&format!("{model}_meta.json")),
         weights: fixture(&format!("{model}_state_dict.safetensors")),
         input: None,
+        backend: bevheight::detector::Backend::Flex,
     }
 }
 
