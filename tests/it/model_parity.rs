@@ -41,15 +41,22 @@ fn to_device<const D: usize>(t: &HostTensor, device: &Device) -> Tensor<D> {
     Tensor::from_data(TensorData::new(t.f32s.clone(), t.shape.clone()), device)
 }
 
-/// Runs `bevheight parity` with the given weights; returns (exit code, stdout).
-fn parity(weights: &Path) -> (Option<i32>, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+/// `bevheight parity` on the golden with the given weights.
+fn parity_command(weights: &Path) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_bevheight"));
+    command
         .args(["parity", "--golden"])
         .arg(golden("bevheight_golden.safetensors"))
         .arg("--meta")
         .arg(golden("bevheight_meta.json"))
         .arg("--weights")
-        .arg(weights)
+        .arg(weights);
+    command
+}
+
+/// Runs `bevheight parity` with the given weights; returns (exit code, stdout).
+fn parity(weights: &Path) -> (Option<i32>, String) {
+    let out = parity_command(weights)
         .arg("--input")
         .arg(golden("input_tensor_288x512.safetensors"))
         .output()
@@ -70,13 +77,7 @@ fn row<'a>(stdout: &'a str, name: &str) -> &'a str {
 #[cfg(not(feature = "cuda"))]
 #[test]
 fn parity_on_a_backend_not_built_names_the_feature() {
-    let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
-        .args(["parity", "--golden"])
-        .arg(golden("bevheight_golden.safetensors"))
-        .arg("--meta")
-        .arg(golden("bevheight_meta.json"))
-        .arg("--weights")
-        .arg(golden("bevheight_state_dict.safetensors"))
+    let out = parity_command(&golden("bevheight_state_dict.safetensors"))
         .args(["--backend", "cuda"])
         .output()
         .expect("run bevheight parity");
