@@ -273,8 +273,7 @@ fn bench_model(
     for (label, cfg) in cases {
         let geo = Geometry::build(&calib, &cfg.geometry_config(), 0)
             .expect("invariant: validated preset has a valid lift geometry");
-        let mut lift_counts = (0, 0);
-        for (backend, device) in devices {
+        for (i, (backend, device)) in devices.iter().enumerate() {
             let model = BevHeight::new(cfg, device);
             let pools: Vec<PoolIndex> = geo
                 .tables
@@ -300,16 +299,15 @@ fn bench_model(
                 print!(" {median:.1} |");
             }
             println!();
-            lift_counts = (
-                pools.iter().map(|p| p.num_points).sum::<usize>(),
-                pools.iter().map(|p| p.num_pairs).sum::<usize>(),
-            );
+            if i == 0 {
+                notes.push(format!(
+                    "{label}: {} kept lift points in {} (cell, pixel) pairs; lift table + pool \
+                     index built once per calibration, untimed above",
+                    pools.iter().map(|p| p.num_points).sum::<usize>(),
+                    pools.iter().map(|p| p.num_pairs).sum::<usize>()
+                ));
+            }
         }
-        notes.push(format!(
-            "{label}: {} kept lift points in {} (cell, pixel) pairs; lift table + pool index \
-             built once per calibration, untimed above",
-            lift_counts.0, lift_counts.1
-        ));
     }
     println!();
     notes.iter().for_each(|n| println!("{n}"));

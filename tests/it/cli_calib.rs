@@ -93,32 +93,30 @@ fn bench_geometry_prints_a_table() {
     assert!(text.contains("202 d + 80 h bins"), "{text}");
 }
 
+/// `bevheight bench model --preset bevheight_synth_tiny` with further arguments.
+fn bench_model(args: &[&str]) -> std::process::Output {
+    bin()
+        .args(["bench", "model", "--preset", "bevheight_synth_tiny"])
+        .args(args)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn bench_model_prints_a_row_per_case_and_backend() {
-    let out = bin()
-        .args([
-            "bench",
-            "model",
-            "--preset",
-            "bevheight_synth_tiny",
-            "--preset",
-            "bevheight_synth_tiny@64x96",
-            "--backend",
-            "flex,cpu",
-            "--iterations",
-            "1",
-            "--warmup",
-            "0",
-        ])
-        .output()
-        .unwrap();
+    let out = bench_model(&[
+        "--preset",
+        "bevheight_synth_tiny@64x96",
+        "--backend",
+        "flex,cpu",
+        "--iterations",
+        "1",
+        "--warmup",
+        "0",
+    ]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
-    let rows: Vec<Vec<&str>> = text
-        .lines()
-        .filter(|l| l.starts_with("| ") && !l.starts_with("| case"))
-        .map(|l| l.trim_matches('|').split('|').map(str::trim).collect())
-        .collect();
+    let rows = crate::support::table_rows(&text);
     assert_eq!(rows.len(), 4, "two cases × two backends: {text}");
     assert!(
         rows.iter().all(|r| r[1] == "flex" && r.len() == 9),
@@ -135,17 +133,7 @@ fn bench_model_prints_a_row_per_case_and_backend() {
 #[cfg(not(feature = "cuda"))]
 #[test]
 fn bench_model_on_a_backend_not_built_names_the_feature() {
-    let out = bin()
-        .args([
-            "bench",
-            "model",
-            "--preset",
-            "bevheight_synth_tiny",
-            "--backend",
-            "cuda",
-        ])
-        .output()
-        .unwrap();
+    let out = bench_model(&["--backend", "cuda"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--features cuda"), "{err}");

@@ -81,3 +81,12 @@ pub fn synth_heldout(out: &Path, scenes: usize) {
         String::from_utf8_lossy(&synth.stderr)
     );
 }
+
+/// The body rows of a markdown table a `bench` command prints (the `| case` header and the
+/// `|---|` rule left out), each split into trimmed cells.
+pub fn table_rows(text: &str) -> Vec<Vec<&str>> {
+    text.lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| case"))
+        .map(|l| l.trim_matches('|').split('|').map(str::trim).collect())
+        .collect()
+}

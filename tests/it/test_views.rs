@@ -260,11 +260,7 @@ fn bench_detect_prints_one_pass_flip_and_the_demo_views_side_by_side() {
         "{text}{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let rows: Vec<Vec<&str>> = text
-        .lines()
-        .filter(|l| l.starts_with("| ") && !l.starts_with("| case"))
-        .map(|l| l.trim_matches('|').split('|').map(str::trim).collect())
-        .collect();
+    let rows = crate::support::table_rows(&text);
     assert_eq!(rows.len(), 3, "{text}");
     assert_eq!(rows[0][0], "one pass");
     assert_eq!(rows[1][0], "flip");
