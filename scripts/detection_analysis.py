@@ -3,7 +3,7 @@
   bevheight eval model --data DIR --split all --weights W.bpk --predictions P.json
   scripts/detection_analysis.py P.json DIR
 
-Two reports over the ground-truth cars:
+Three reports over the ground-truth cars:
 1. nearest car detection (score > 0.45) by range, and the yaw error of those within 1 m;
 2. best 3D IoU car detection (score > 0.3, centre within 4 m; cars occluded 0-1) by range from
    the camera: the share at IoU >= 0.5, and the share if one error were removed (yaw, radial
