@@ -14,6 +14,7 @@ use crate::geometry::{
     Axis, BevGrid, BinSpec, Frustum, Geometry, ImageTransform, LiftCamera, LiftKind, build_table,
 };
 use crate::model::config::ModelConfig;
+use crate::model::fused::{Fmap, FusedBevHeight, is_flex_inference};
 use crate::model::{BevHeight, PoolIndex, decode, task_maps};
 
 /// The default cases of `bench model`: the golden's small network with its BEVHeight++ and
@@ -55,6 +56,20 @@ pub enum BenchCommand {
         /// that feature; every case runs on each, one row per case and backend.
         #[arg(long = "backend", value_delimiter = ',', default_value = "flex")]
         backends: Vec<Backend>,
+        /// On flex, time only the fused CPU rewrite (what the detector runs), not also burn's
+        /// module tree op by op.
+        #[arg(long)]
+        fused_only: bool,
+    },
+    /// The machine's sgemm rate through the `gemm` crate the kernels use (`n × n × n`,
+    /// rayon's threads: `RAYON_NUM_THREADS`), the peak the model's GFLOP/s are compared with.
+    Sgemm {
+        /// Matrix size.
+        #[arg(long, default_value_t = 2048)]
+        n: usize,
+        /// Timed products (the best is reported).
+        #[arg(long, default_value_t = 7)]
+        iterations: usize,
     },
     /// Bag read throughput (MB/s, messages/s) for MCAP and sqlite3, with the rosbags Python
     /// reader timed on the same bags (scripts/bench_rosbags_read.py).
@@ -106,6 +121,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             iterations,
             warmup,
             backends,
+            fused_only,
         } => {
             let cases = presets
                 .iter()
@@ -115,7 +131,11 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
                 .iter()
                 .map(|b| Ok((*b, b.device()?)))
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            bench_model(&cases, &devices, iterations.max(1), warmup);
+            bench_model(&cases, &devices, iterations.max(1), warmup, !fused_only);
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Sgemm { n, iterations } => {
+            bench_sgemm(n.max(1), iterations.max(1));
             Ok(ExitCode::SUCCESS)
         }
         BenchCommand::Bag {
@@ -244,11 +264,56 @@ fn timed_forward(
     ms
 }
 
+/// One engine's timed forward pass (stage milliseconds).
+type TimedRun<'a> = Box<dyn Fn() -> [f64; 7] + 'a>;
+
+/// [`timed_forward`] for the fused CPU rewrite, same stages.
+fn timed_forward_fused(
+    net: &FusedBevHeight,
+    cfg: &ModelConfig,
+    img: &Tensor<4>,
+    mlp: &Tensor<2>,
+    pools: &[PoolIndex],
+) -> [f64; 7] {
+    let mut ms = [0.0; 7];
+    let start = Instant::now();
+    let mut lap = Instant::now();
+    let mut mark = |i: usize, lap: &mut Instant| {
+        ms[i] = lap.elapsed().as_secs_f64() * 1e3;
+        *lap = Instant::now();
+    };
+    let feats = net.backbone(&Fmap::from_tensor(img.clone()));
+    std::hint::black_box(&feats);
+    mark(0, &mut lap);
+    let img_feats = net.neck(&feats);
+    std::hint::black_box(&img_feats);
+    mark(1, &mut lap);
+    let hn = net.height_net(&img_feats, mlp.clone());
+    std::hint::black_box(sync(&hn.height_logits) + sync(&hn.context));
+    mark(2, &mut lap);
+    let bev = net.model().lift_and_pool(&hn, pools).bev_feat;
+    std::hint::black_box(sync(&bev));
+    mark(3, &mut lap);
+    let tasks = net.head(bev);
+    tasks.iter().for_each(|t| {
+        t.named().iter().for_each(|(_, m)| {
+            std::hint::black_box(sync(m));
+        })
+    });
+    mark(4, &mut lap);
+    let boxes = decode::decode(&task_maps(&tasks, 0), &cfg.decode);
+    std::hint::black_box(boxes);
+    mark(5, &mut lap);
+    ms[6] = start.elapsed().as_secs_f64() * 1e3;
+    ms
+}
+
 fn bench_model(
     cases: &[(String, ModelConfig)],
     devices: &[(Backend, Device)],
     iterations: usize,
     warmup: usize,
+    modules: bool,
 ) {
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| {
         std::thread::available_parallelism()
@@ -287,18 +352,32 @@ fn bench_model(
                 Distribution::Normal(0.0, 1.0),
                 device,
             );
-            for _ in 0..warmup {
-                timed_forward(&model, cfg, &img, &mlp, &pools);
+            let fused = is_flex_inference(device).then(|| FusedBevHeight::new(&model));
+            let mut engines: Vec<(String, TimedRun)> = Vec::new();
+            if modules || fused.is_none() {
+                engines.push((
+                    backend.name().to_string(),
+                    Box::new(|| timed_forward(&model, cfg, &img, &mlp, &pools)),
+                ));
             }
-            let runs: Vec<[f64; 7]> = (0..iterations)
-                .map(|_| timed_forward(&model, cfg, &img, &mlp, &pools))
-                .collect();
-            print!("| {label} | {backend} |");
-            for i in 0..MODEL_STAGES.len() {
-                let (median, _, _) = percentiles(runs.iter().map(|r| r[i]).collect());
-                print!(" {median:.1} |");
+            if let Some(f) = &fused {
+                engines.push((
+                    format!("{} fused", backend.name()),
+                    Box::new(|| timed_forward_fused(f, cfg, &img, &mlp, &pools)),
+                ));
             }
-            println!();
+            for (engine, run) in &engines {
+                for _ in 0..warmup {
+                    run();
+                }
+                let runs: Vec<[f64; 7]> = (0..iterations).map(|_| run()).collect();
+                print!("| {label} | {engine} |");
+                for i in 0..MODEL_STAGES.len() {
+                    let (median, _, _) = percentiles(runs.iter().map(|r| r[i]).collect());
+                    print!(" {median:.1} |");
+                }
+                println!();
+            }
             if i == 0 {
                 notes.push(format!(
                     "{label}: {} kept lift points in {} (cell, pixel) pairs; lift table + pool \
@@ -311,6 +390,48 @@ fn bench_model(
     }
     println!();
     notes.iter().for_each(|n| println!("{n}"));
+}
+
+/// Times `n³` sgemm products and prints the best rate.
+fn bench_sgemm(n: usize, iterations: usize) {
+    let a: Vec<f32> = (0..n * n).map(|i| (i % 17) as f32 / 17.0 - 0.5).collect();
+    let b: Vec<f32> = (0..n * n).map(|i| (i % 13) as f32 / 13.0 - 0.5).collect();
+    let mut c = vec![0.0f32; n * n];
+    let threads = rayon::current_num_threads();
+    let mut run = || {
+        let t = Instant::now();
+        // SAFETY: three n×n row-major buffers, strides within them.
+        unsafe {
+            gemm::gemm(
+                n,
+                n,
+                n,
+                c.as_mut_ptr(),
+                1,
+                n as isize,
+                false,
+                a.as_ptr(),
+                1,
+                n as isize,
+                b.as_ptr(),
+                1,
+                n as isize,
+                0.0,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::Rayon(threads),
+            );
+        }
+        t.elapsed().as_secs_f64()
+    };
+    run();
+    let best = (0..iterations).map(|_| run()).fold(f64::INFINITY, f64::min);
+    let rate = 2.0 * (n as f64).powi(3) / best / 1e9;
+    println!(
+        "bench sgemm: {n}x{n}x{n}, {threads} threads, best of {iterations}: {rate:.1} GFLOP/s"
+    );
 }
 
 /// Median, 10th and 90th percentile of a set of durations in milliseconds.

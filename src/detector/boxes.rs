@@ -69,6 +69,7 @@ mod tests {
             score: 0.9,
             label: 0,
             task: 0,
+            heading_norm: 1.0,
         };
         let b = Box3d::from_detection(&det, &["car".to_string()]);
         assert_eq!(b.class, "car");

@@ -41,6 +41,7 @@ use crate::geometry::mirror::{mirror_calibration, mirror_image};
 use crate::geometry::mlp_input::mlp_input;
 use crate::geometry::{Geometry, GeometryError};
 use crate::model::decode::TaskMaps;
+use crate::model::fused::InferenceNet;
 use crate::model::view_average::average_views;
 use crate::model::{BevHeight, ModelConfig, PoolIndex, decode, task_maps};
 
@@ -149,7 +150,9 @@ pub struct Detector {
     pools: SnapshotCache<Vec<PoolIndex>>,
     views: SnapshotCache<Vec<ViewData>>,
     test_views: Vec<TestView>,
-    members: Vec<BevHeight>,
+    /// The networks each view runs: this model first, then the ensemble members; the fused
+    /// CPU rewrite on flex ([`InferenceNet::for_device`]).
+    nets: Vec<InferenceNet>,
 }
 
 impl std::fmt::Debug for Detector {
@@ -216,6 +219,7 @@ impl Detector {
     /// Wraps an already built network.
     pub fn new(config: ModelConfig, model: BevHeight, device: Device) -> Self {
         let class_names = config.head.class_names();
+        let nets = vec![InferenceNet::for_device(&model, &device)];
         Self {
             config,
             model,
@@ -224,7 +228,7 @@ impl Detector {
             pools: SnapshotCache::new(),
             views: SnapshotCache::new(),
             test_views: Vec::new(),
-            members: Vec::new(),
+            nets,
         }
     }
 
@@ -271,7 +275,8 @@ impl Detector {
         if *config != self.config {
             return Err(DetectorError::EnsembleMismatch);
         }
-        self.members.push(model);
+        self.nets
+            .push(InferenceNet::for_device(&model, &self.device));
         Ok(())
     }
 
@@ -292,7 +297,7 @@ impl Detector {
 
     /// How many networks run per view (1 + the ensemble members).
     pub fn networks(&self) -> usize {
-        1 + self.members.len()
+        self.nets.len()
     }
 
     /// The extra test-time passes ([`set_test_views`](Self::set_test_views)).
@@ -461,7 +466,7 @@ impl Detector {
         let pool = self.prepare(geometry)?;
         let (img, mlp) = self.upload(image, &geometry.ida, &geometry.mlp_input);
         let t_pre = Instant::now();
-        let networks = std::iter::once(&self.model).chain(&self.members);
+        let networks = self.nets.iter();
         let mut passes: Vec<Vec<TaskMaps>> = networks
             .clone()
             .map(|net| head_maps(net, img.clone(), mlp.clone(), &pool))
@@ -546,7 +551,7 @@ impl Detector {
 
 /// A network up to the head maps of one uploaded image, on the host.
 fn head_maps(
-    net: &BevHeight,
+    net: &InferenceNet,
     img: Tensor<4>,
     mlp: Tensor<2>,
     pools: &[PoolIndex],

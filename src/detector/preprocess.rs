@@ -3,12 +3,14 @@
 //! offset (outside the image is 0 before normalisation, as PIL's `crop`), then per channel
 //! `(x − mean) / std`, channels in BGR order when the preset says so.
 //!
-//! PIL's bicubic (a = −0.5, support widened when downsampling) is Catmull–Rom in the `image`
-//! crate; the two agree to ±1 grey level, not bit for bit (checked in the tests against the
+//! PIL's bicubic (a = −0.5, support widened when downsampling) is Catmull–Rom; the resize runs
+//! on `fast_image_resize` (SIMD convolution, the filter support widened as PIL does), which
+//! agrees with PIL to ±2 grey levels, not bit for bit (checked in the tests against the
 //! golden's PIL resize).
 
+use fast_image_resize::images::{Image, ImageRef};
+use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer};
 use image::RgbImage;
-use image::imageops::{FilterType, resize};
 
 use crate::geometry::ImageTransform;
 use crate::model::config::InputConfig;
@@ -22,7 +24,7 @@ pub fn resize_and_crop(image: &RgbImage, ida: &ImageTransform) -> RgbImage {
     let resized = if image.dimensions() == (rw, rh) {
         image.clone()
     } else {
-        resize(image, rw, rh, FilterType::CatmullRom)
+        resize_catmull_rom(image, rw, rh)
     };
     let (crop_x, crop_y) = (-ida.offset_x.round() as i64, -ida.offset_y.round() as i64);
     let (iw, ih) = (ida.input_width, ida.input_height);
@@ -43,6 +45,24 @@ pub fn resize_and_crop(image: &RgbImage, ida: &ImageTransform) -> RgbImage {
         }
     }
     out
+}
+
+/// Catmull–Rom resize (PIL's bicubic) of an RGB image with `fast_image_resize`.
+pub fn resize_catmull_rom(image: &RgbImage, width: u32, height: u32) -> RgbImage {
+    let src = ImageRef::new(
+        image.width(),
+        image.height(),
+        image.as_raw(),
+        PixelType::U8x3,
+    )
+    .expect("invariant: an RgbImage buffer holds width · height RGB pixels");
+    let mut dst = Image::new(width, height, PixelType::U8x3);
+    let options = ResizeOptions::new().resize_alg(ResizeAlg::Convolution(FilterType::CatmullRom));
+    Resizer::new()
+        .resize(&src, &mut dst, &options)
+        .expect("invariant: equal RGB pixel types and non-zero sizes");
+    RgbImage::from_raw(width, height, dst.into_vec())
+        .expect("invariant: the resized buffer holds width · height RGB pixels")
 }
 
 /// Normalises an RGB input image to the `[3, H, W]` channel-major float values the network

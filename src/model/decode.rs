@@ -50,6 +50,9 @@ pub struct Detection {
     pub label: usize,
     /// Task index.
     pub task: usize,
+    /// Length of the raw heading vector `(sin, cos)` the yaw is the angle of: below 1 the yaw
+    /// is ill-conditioned (a map error `ε` turns it by up to `ε / heading_norm` rad).
+    pub heading_norm: f32,
 }
 
 /// Logistic sigmoid in f32.
@@ -115,6 +118,7 @@ pub fn decode_task(maps: &TaskMaps, cfg: &DecodeConfig, task: usize) -> Vec<Dete
                 score,
                 label: cls,
                 task,
+                heading_norm: at(&maps.rot, 0).hypot(at(&maps.rot, 1)),
             })
         })
         .collect()
@@ -284,6 +288,7 @@ mod tests {
             score,
             label: 0,
             task: 0,
+            heading_norm: 1.0,
         };
         // Distance exactly 2 m → squared 4 → suppressed at thresh 4 (≤), kept at thresh 3.99.
         let dets = [det(0.0, 0.9), det(2.0, 0.8)];

@@ -29,6 +29,7 @@ pub mod config;
 pub mod decode;
 pub mod deform_conv;
 pub mod dh_fusion;
+pub mod fused;
 pub mod height_net;
 pub mod layers;
 pub mod pooling;

@@ -1,6 +1,7 @@
 //! Box sets against the golden's `prenms.task{t}.*` and `boxes.*` (README rule 5): match by
-//! (task, label) and centre distance ≤ 1e-3 m, then compare fields; unmatched boxes are
-//! excused only near the score threshold or an NMS tie.
+//! (task, label) and centre distance (≤ 1e-3 m from the golden maps, ≤ 5e-3 m end to end, see
+//! [`BoxRule`]), then compare fields; unmatched boxes are excused only near the score threshold
+//! or an NMS tie.
 
 use anyhow::Result;
 
@@ -20,9 +21,46 @@ pub struct Bx {
     pub task: usize,
     /// Task-local label.
     pub label: usize,
+    /// Our boxes: the raw heading vector's length ([`Detection::heading_norm`]).
+    pub heading_norm: Option<f32>,
 }
 
-/// Worst field differences of matched boxes, each as `|Δ| / max(1, |ref|)` (yaw in rad).
+/// How close a box set must be to its reference.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxRule {
+    /// Largest centre distance of a match, metres.
+    pub centre_m: f32,
+    /// z, dims and velocity, `|Δ| / max(1, |ref|)` (a bottom z: see [`match_boxes`]).
+    pub fields: f32,
+    /// Yaw on the heading vector's scale ([`BoxDiffs::yaw`]), radians.
+    pub yaw_rad: f32,
+    /// Score, absolute.
+    pub score: f32,
+}
+
+impl BoxRule {
+    /// README rule 5: boxes decoded from the golden's own head maps.
+    pub const README: Self = Self {
+        centre_m: 1e-3,
+        fields: 1e-3,
+        yaw_rad: 1e-3,
+        score: 1e-5,
+    };
+    /// End to end from the image (the network issue's accepted rule): the head maps carry the
+    /// height branch's ill-conditioning (`super::E2E_TOL`), so centres within 5e-3 m, z / dims /
+    /// velocity within 2e-3 relative, yaw within 1e-2 rad, score within 1e-3.
+    pub const END_TO_END: Self = Self {
+        centre_m: 5e-3,
+        fields: 2e-3,
+        yaw_rad: 1e-2,
+        score: 1e-3,
+    };
+}
+
+/// Worst field differences of matched boxes, each as `|Δ| / max(1, |ref|)`; yaw in radians
+/// on the heading vector's scale, `|Δyaw| · min(1, heading_norm)` (a yaw whose raw `(sin, cos)`
+/// is short turns by `ε / heading_norm` for a map error `ε`, as a field of value below 1 moves
+/// by `ε` absolute).
 #[derive(Debug, Default, Clone)]
 pub struct BoxDiffs {
     /// Bottom z.
@@ -38,13 +76,13 @@ pub struct BoxDiffs {
 }
 
 impl BoxDiffs {
-    /// All fields within `tol`, the score within `score_tol`.
-    pub fn within(&self, tol: f32, score_tol: f32) -> bool {
-        self.z <= tol
-            && self.dims <= tol
-            && self.vel <= tol
-            && self.yaw <= tol
-            && self.score <= score_tol
+    /// Every field within `rule`.
+    pub fn within(&self, rule: &BoxRule) -> bool {
+        self.z <= rule.fields
+            && self.dims <= rule.fields
+            && self.vel <= rule.fields
+            && self.yaw <= rule.yaw_rad
+            && self.score <= rule.score
     }
 }
 
@@ -112,6 +150,7 @@ pub fn golden_boxes(
                 score,
                 task,
                 label,
+                heading_norm: None,
             }
         })
         .collect())
@@ -129,17 +168,23 @@ fn ours_boxes(dets: &[Detection], global: bool, cfg: &ModelConfig) -> Vec<Bx> {
             } else {
                 d.label
             },
+            heading_norm: Some(d.heading_norm),
         })
         .collect()
 }
 
-/// README rule 5 for one set; `neighbours` is the golden pre-NMS set of every task.
+/// README rule 5 for one set, centres matched within `centre_m`; `neighbours` is the golden
+/// pre-NMS set of every task. `bottom_z`: the set's z is the bottom (final boxes), `centre −
+/// h/2`, which carries half the height's error too, so it is compared relative to
+/// `max(1, |z| + h/2)`.
 pub fn match_boxes(
     name: &str,
     ours: &[Bx],
     want: &[Bx],
     neighbours: &[Vec<Bx>],
     cfg: &ModelConfig,
+    centre_m: f32,
+    bottom_z: bool,
 ) -> SetResult {
     let mut used = vec![false; ours.len()];
     let mut unmatched: Vec<(&str, &Bx)> = Vec::new();
@@ -154,15 +199,21 @@ pub fn match_boxes(
             .map(|(i, o)| (i, (o.bbox[0] - w.bbox[0]).hypot(o.bbox[1] - w.bbox[1])))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         match best {
-            Some((i, dist)) if dist <= 1e-3 => {
+            Some((i, dist)) if dist <= centre_m => {
                 used[i] = true;
                 matched += 1;
                 let o = &ours[i];
-                d.z = d.z.max(rel(o.bbox[2], w.bbox[2]));
+                let z_scale = if bottom_z {
+                    w.bbox[2].abs() + w.bbox[5].abs() / 2.0
+                } else {
+                    w.bbox[2].abs()
+                };
+                d.z = d.z.max((o.bbox[2] - w.bbox[2]).abs() / z_scale.max(1.0));
                 d.dims = (3..6).fold(d.dims, |m, k| m.max(rel(o.bbox[k], w.bbox[k])));
                 d.vel = (7..9).fold(d.vel, |m, k| m.max(rel(o.bbox[k], w.bbox[k])));
                 let y = (o.bbox[6] - w.bbox[6]).rem_euclid(std::f32::consts::TAU);
-                d.yaw = d.yaw.max(y.min(std::f32::consts::TAU - y));
+                let scale = o.heading_norm.unwrap_or(1.0).min(1.0);
+                d.yaw = d.yaw.max(y.min(std::f32::consts::TAU - y) * scale);
                 d.score = d.score.max((o.score - w.score).abs());
             }
             _ => unmatched.push(("golden", w)),
@@ -191,8 +242,22 @@ pub fn match_boxes(
         let near_radius = task_neighbours
             .iter()
             .any(|n| n.score > b.score && (dist2(n) - r2).abs() <= 1e-2);
+        // A constant region of the maps (empty BEV cells, random weights) gives many pixels
+        // the same score; the top-K cut among them is an ordering choice that an ulp decides.
+        let tied = unmatched.iter().any(|(other, o)| {
+            other != side
+                && o.task == b.task
+                && o.label == b.label
+                && (o.score - b.score).abs() <= 1e-6
+                && o.bbox[2..]
+                    .iter()
+                    .zip(&b.bbox[2..])
+                    .all(|(x, y)| (x - y).abs() <= 1e-5 * y.abs().max(1.0))
+        });
         let why = if near_threshold {
             "score within 1e-4 of the threshold"
+        } else if tied {
+            "the same box at another pixel of a constant region (a top-K tie)"
         } else if near_neighbour {
             "score within 1e-4 of an NMS neighbour"
         } else if near_radius {
@@ -204,7 +269,7 @@ pub fn match_boxes(
             "{name}: unmatched {side} box task {} label {} score {:.6} at ({:.3}, {:.3}): {why}",
             b.task, b.label, b.score, b.bbox[0], b.bbox[1]
         ));
-        if !(near_threshold || near_neighbour || near_radius) {
+        if !(near_threshold || tied || near_neighbour || near_radius) {
             problems.push(format!("{name}: unexcused unmatched {side} box {b:?}"));
         }
     }
@@ -225,7 +290,8 @@ pub fn match_boxes(
     }
 }
 
-/// Pre-NMS per task and final sets for one source of head maps.
+/// Pre-NMS per task and final sets for one source of head maps, centres matched within
+/// `rule.centre_m` (check the fields with [`BoxDiffs::within`]).
 ///
 /// # Errors
 /// When golden box tensors are absent.
@@ -235,6 +301,7 @@ pub fn compare_boxes(
     g: &Tensors,
     cfg: &ModelConfig,
     file: &std::path::Path,
+    rule: &BoxRule,
 ) -> Result<Vec<SetResult>> {
     let neighbours: Vec<Vec<Bx>> = (0..maps.len())
         .map(|t| golden_boxes(g, &format!("prenms.task{t}"), Some(t), cfg, file))
@@ -248,6 +315,8 @@ pub fn compare_boxes(
             &neighbours[t],
             &neighbours,
             cfg,
+            rule.centre_m,
+            false,
         ));
     }
     let ours = ours_boxes(&decode::decode(maps, &cfg.decode), true, cfg);
@@ -258,6 +327,8 @@ pub fn compare_boxes(
         &want,
         &neighbours,
         cfg,
+        rule.centre_m,
+        true,
     ));
     Ok(sets)
 }

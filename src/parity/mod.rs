@@ -40,8 +40,9 @@ use crate::geometry::{
     Frustum, FrustumShape, ImageTransform, LiftCamera, LiftKind, LiftTable, build_table,
 };
 use crate::model::config::ModelType;
+use crate::model::fused::{FusedBevHeight, is_flex_inference};
 use crate::model::{BevHeight, ModelConfig, PoolIndex, task_maps, voxel_pool, weights};
-use boxes::{SetResult, compare_boxes, golden_task_maps};
+use boxes::{BoxRule, SetResult, compare_boxes, golden_task_maps};
 use golden::{HostTensor, Tensors, need, read_all};
 use rows::{Row, compare, compare_values};
 
@@ -393,7 +394,7 @@ pub fn run(inputs: &ParityInputs) -> Result<ParityReport> {
         Tensor::from_data(TensorData::new(img.f32s.clone(), [1, 3, h, w]), &device);
     let mlp: Tensor<2> = Tensor::from_data(TensorData::new(mlp_values.to_vec(), [1, 27]), &device);
     let pool = PoolIndex::new(&table, &device);
-    let out = model.forward(img, mlp.clone(), &pool);
+    let out = model.forward(img.clone(), mlp.clone(), &pool);
     let hn = &model.backbone.height_net;
     let gt = |n: &str| -> Option<Tensor<4>> { g.get(n).map(|t| to_device::<4>(t, &device)) };
 
@@ -454,86 +455,102 @@ pub fn run(inputs: &ParityInputs) -> Result<ParityReport> {
             1e-4,
         );
     }
+    // The fused CPU rewrite (what the detector runs on flex) beside the module tree.
+    let fused = is_flex_inference(&device).then(|| FusedBevHeight::new(&model));
     if let Some(bev) = gt("bev_feat") {
-        for (t, task) in model.head.forward(bev).iter().enumerate() {
-            for (name, map) in task.named() {
-                let key = format!("head.task{t}.{name}");
-                if let Some(want) = g.get(&key) {
-                    rows.push(compare(&format!("{key} ← golden bev"), map, want, 2e-4));
+        let mut heads = vec![("", model.head.forward(bev.clone()))];
+        if let Some(f) = &fused {
+            heads.push(("fused ", f.head(bev)));
+        }
+        for (prefix, tasks) in &heads {
+            for (t, task) in tasks.iter().enumerate() {
+                for (name, map) in task.named() {
+                    let key = format!("head.task{t}.{name}");
+                    if let Some(want) = g.get(&key) {
+                        rows.push(compare(
+                            &format!("{prefix}{key} ← golden bev"),
+                            map,
+                            want,
+                            2e-4,
+                        ));
+                    }
                 }
             }
         }
     }
-    // End-to-end rows from img_input.
-    let mut e2e = |name: &str, got: &Tensor<4>, key: &str, tol: f32, loosened: bool| {
-        if let Some(want) = g.get(key) {
-            let row = compare(name, got, want, tol);
-            rows.push(if loosened { row.e2e() } else { row });
-        }
-    };
-    e2e(
-        "e2e height_net.reduce_conv",
-        &out.height_net.reduce,
-        "height_net.reduce_conv",
-        1e-4,
-        false,
-    );
-    e2e(
-        "e2e context",
-        &out.height_net.context,
-        "context",
-        1e-4,
-        false,
-    );
-    if let Some(o) = &from_reduce {
+    let fused_out = fused
+        .as_ref()
+        .map(|f| f.forward(img.clone(), mlp.clone(), &pool));
+    let mut outs = vec![("", &out)];
+    if let Some(o) = &fused_out {
+        outs.push(("fused ", o));
+    }
+    // End-to-end rows from img_input, for the module tree and the fused rewrite.
+    if let (Some(o), Some(want)) = (&from_reduce, g.get("height_net.dcn_in")) {
+        rows.push(compare("e2e dcn_in (← golden reduce)", &o.dcn_in, want, 1e-4).e2e());
+    }
+    for (prefix, out) in &outs {
+        let mut e2e = |name: &str, got: &Tensor<4>, key: &str, tol: f32, loosened: bool| {
+            if let Some(want) = g.get(key) {
+                let row = compare(&format!("{prefix}{name}"), got, want, tol);
+                rows.push(if loosened { row.e2e() } else { row });
+            }
+        };
         e2e(
-            "e2e dcn_in (← golden reduce)",
-            &o.dcn_in,
+            "e2e height_net.reduce_conv",
+            &out.height_net.reduce,
+            "height_net.reduce_conv",
+            1e-4,
+            false,
+        );
+        e2e(
+            "e2e context",
+            &out.height_net.context,
+            "context",
+            1e-4,
+            false,
+        );
+        e2e(
+            "e2e height_net.dcn_in",
+            &out.height_net.dcn_in,
             "height_net.dcn_in",
             1e-4,
             true,
         );
-    }
-    e2e(
-        "e2e height_net.dcn_in",
-        &out.height_net.dcn_in,
-        "height_net.dcn_in",
-        1e-4,
-        true,
-    );
-    e2e(
-        "e2e height_net.dcn_offset",
-        &out.height_net.dcn_offset,
-        "height_net.dcn_offset",
-        1e-4,
-        true,
-    );
-    e2e(
-        "e2e height_net.dcn_out",
-        &out.height_net.dcn_out,
-        "height_net.dcn_out",
-        1e-4,
-        true,
-    );
-    e2e(
-        "e2e height_logits",
-        &out.height_net.height_logits,
-        "height_logits",
-        1e-4,
-        true,
-    );
-    e2e(
-        "e2e height_prob",
-        &out.height_prob,
-        "height_prob",
-        1e-5,
-        true,
-    );
-    e2e("e2e bev_feat", &out.bev_feat, "bev_feat", 1e-4, false);
-    for (t, task) in out.tasks.iter().enumerate() {
-        for (name, map) in task.named() {
-            let key = format!("head.task{t}.{name}");
-            e2e(&format!("e2e {key}"), map, &key, 2e-4, true);
+        e2e(
+            "e2e height_net.dcn_offset",
+            &out.height_net.dcn_offset,
+            "height_net.dcn_offset",
+            1e-4,
+            true,
+        );
+        e2e(
+            "e2e height_net.dcn_out",
+            &out.height_net.dcn_out,
+            "height_net.dcn_out",
+            1e-4,
+            true,
+        );
+        e2e(
+            "e2e height_logits",
+            &out.height_net.height_logits,
+            "height_logits",
+            1e-4,
+            true,
+        );
+        e2e(
+            "e2e height_prob",
+            &out.height_prob,
+            "height_prob",
+            1e-5,
+            true,
+        );
+        e2e("e2e bev_feat", &out.bev_feat, "bev_feat", 1e-4, false);
+        for (t, task) in out.tasks.iter().enumerate() {
+            for (name, map) in task.named() {
+                let key = format!("head.task{t}.{name}");
+                e2e(&format!("e2e {key}"), map, &key, 2e-4, true);
+            }
         }
     }
     report.problems.extend(
@@ -543,13 +560,13 @@ pub fn run(inputs: &ParityInputs) -> Result<ParityReport> {
     );
     report.rows = rows;
 
-    // Boxes: from the golden head maps (README rule 5 as written), then end to end (fields
-    // follow the head-map error: 2·E2E_TOL relative, score ≤ 1e-3).
+    // Boxes: from the golden head maps (README rule 5 as written), then end to end
+    // (BoxRule::END_TO_END: the head maps carry the height branch's E2E_TOL).
     if g.contains_key("boxes.bboxes") {
         let maps = golden_task_maps(&g, &cfg, gfile)?;
-        for s in compare_boxes("golden-maps", &maps, &g, &cfg, gfile)? {
+        for s in compare_boxes("golden-maps", &maps, &g, &cfg, gfile, &BoxRule::README)? {
             report.problems.extend(s.problems.iter().cloned());
-            if !s.diffs.within(1e-3, 1e-5) {
+            if !s.diffs.within(&BoxRule::README) {
                 report.problems.push(format!(
                     "{}: field diffs beyond README rule 5: {:?}",
                     s.name, s.diffs
@@ -557,15 +574,19 @@ pub fn run(inputs: &ParityInputs) -> Result<ParityReport> {
             }
             report.sets.push(s);
         }
-        for s in compare_boxes("e2e", &task_maps(&out.tasks, 0), &g, &cfg, gfile)? {
-            report.problems.extend(s.problems.iter().cloned());
-            if !s.diffs.within(2.0 * E2E_TOL, 1e-3) {
-                report.problems.push(format!(
-                    "{}: field diffs beyond the end-to-end bound: {:?}",
-                    s.name, s.diffs
-                ));
+        for (prefix, out) in &outs {
+            let name = format!("{prefix}e2e");
+            let maps = task_maps(&out.tasks, 0);
+            for s in compare_boxes(&name, &maps, &g, &cfg, gfile, &BoxRule::END_TO_END)? {
+                report.problems.extend(s.problems.iter().cloned());
+                if !s.diffs.within(&BoxRule::END_TO_END) {
+                    report.problems.push(format!(
+                        "{}: field diffs beyond the end-to-end bound: {:?}",
+                        s.name, s.diffs
+                    ));
+                }
+                report.sets.push(s);
             }
-            report.sets.push(s);
         }
     }
     Ok(report)

@@ -16,12 +16,13 @@
 use anyhow::Result;
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::boxes::{SetResult, compare_boxes};
+use super::boxes::{BoxRule, SetResult, compare_boxes};
 use super::golden::{HostTensor, Tensors};
 use super::rows::{Row, compare, compare_values};
 use super::{GoldenCamera, geom_points_row};
 use crate::geometry::{BinSpec, Frustum, LiftKind, build_table};
 use crate::model::config::ModelType;
+use crate::model::fused::{FusedBevHeight, is_flex_inference};
 use crate::model::{BevHeight, ModelConfig, PoolIndex, task_maps};
 
 /// The rows and box sets of one BEVHeight++ / BEVDepth golden.
@@ -45,17 +46,19 @@ fn crop_y48_80_x0_32(bev: &Tensor<4>) -> Option<Tensor<3>> {
 }
 
 /// Compares a BEV map in every form the golden holds it.
-fn bev_rows(rows: &mut Vec<Row>, g: &Tensors, name: &str, bev: &Tensor<4>) {
+fn bev_rows(rows: &mut Vec<Row>, g: &Tensors, prefix: &str, name: &str, bev: &Tensor<4>) {
     let [_, c, h, w] = bev.dims();
     if let Some(want) = g.get(name) {
-        rows.push(compare(&format!("e2e {name}"), bev, want, 1e-4));
+        rows.push(compare(&format!("{prefix}e2e {name}"), bev, want, 1e-4).e2e());
     }
     let key = format!("{name}.crop_y48_80_x0_32");
     if let Some(want) = g.get(&key) {
         match crop_y48_80_x0_32(bev) {
-            Some(crop) => rows.push(compare(&format!("e2e {key}"), &crop, want, 1e-4)),
+            Some(crop) => {
+                rows.push(compare(&format!("{prefix}e2e {key}"), &crop, want, 1e-4).e2e())
+            }
             None => rows.push(Row {
-                name: format!("e2e {key}"),
+                name: format!("{prefix}e2e {key}"),
                 shape: want.shape.clone(),
                 max_abs: f32::INFINITY,
                 max_scaled: f32::INFINITY,
@@ -68,12 +71,12 @@ fn bev_rows(rows: &mut Vec<Row>, g: &Tensors, name: &str, bev: &Tensor<4>) {
     let key = format!("{name}.sum_over_hw");
     if let Some(want) = g.get(&key) {
         let sum: Tensor<2> = bev.clone().sum_dim(3).sum_dim(2).reshape([1, c]);
-        rows.push(compare(&format!("e2e {key}"), &sum, want, 1e-4));
+        rows.push(compare(&format!("{prefix}e2e {key}"), &sum, want, 1e-4).e2e());
     }
     let key = format!("{name}.sum_over_c");
     if let Some(want) = g.get(&key) {
         let sum: Tensor<3> = bev.clone().sum_dim(1).reshape([1, h, w]);
-        rows.push(compare(&format!("e2e {key}"), &sum, want, 1e-4));
+        rows.push(compare(&format!("{prefix}e2e {key}"), &sum, want, 1e-4).e2e());
     }
 }
 
@@ -203,45 +206,57 @@ pub(super) fn run(
         TensorData::new(calibration.mlp_input.to_vec(), [1, 27]),
         device,
     );
-    let out = model.forward_lifts(img, mlp, &pools);
-    if let Some(want) = g.get("height_net_out") {
-        let raw = Tensor::cat(
-            vec![
-                out.height_net.height_logits.clone(),
-                out.height_net.context.clone(),
-            ],
-            1,
-        );
-        rows.push(compare("e2e height_net_out", &raw, want, 1e-4));
+    let out = model.forward_lifts(img.clone(), mlp.clone(), &pools);
+    // The fused CPU rewrite (what the detector runs on flex) beside the module tree.
+    let fused_out = is_flex_inference(device)
+        .then(|| FusedBevHeight::new(model).forward_lifts(img, mlp, &pools));
+    let mut outs = vec![("", &out)];
+    if let Some(o) = &fused_out {
+        outs.push(("fused ", o));
     }
-    if cfg.model_type == ModelType::BevheightPlus {
-        bev_rows(&mut rows, g, "bev_d", &out.bev_lifts[0]);
-        bev_rows(&mut rows, g, "bev_h", &out.bev_lifts[1]);
-        bev_rows(&mut rows, g, "bev_fused", &out.bev_feat);
-    } else {
-        bev_rows(&mut rows, g, "bev_feat", &out.bev_feat);
-    }
-    for (t, task) in out.tasks.iter().enumerate() {
-        for (name, map) in task.named() {
-            let key = format!("head.task{t}.{name}");
-            if let Some(want) = g.get(&key) {
-                rows.push(compare(&format!("e2e {key}"), map, want, 2e-4));
-            }
-        }
-    }
-
     let mut sets = Vec::new();
     let mut problems = Vec::new();
-    if g.contains_key("boxes.bboxes") {
-        for s in compare_boxes("e2e", &task_maps(&out.tasks, 0), g, cfg, gfile)? {
-            problems.extend(s.problems.iter().cloned());
-            if !s.diffs.within(1e-3, 1e-5) {
-                problems.push(format!(
-                    "{}: field diffs beyond README rule 5: {:?}",
-                    s.name, s.diffs
-                ));
+    // Every row here is downstream of the HeightNet ASPP: asserted at the end-to-end bound
+    // (super::E2E_TOL), as the BEVHeight golden's end-to-end rows.
+    for (prefix, out) in &outs {
+        if let Some(want) = g.get("height_net_out") {
+            let raw = Tensor::cat(
+                vec![
+                    out.height_net.height_logits.clone(),
+                    out.height_net.context.clone(),
+                ],
+                1,
+            );
+            rows.push(compare(&format!("{prefix}e2e height_net_out"), &raw, want, 1e-4).e2e());
+        }
+        if cfg.model_type == ModelType::BevheightPlus {
+            bev_rows(&mut rows, g, prefix, "bev_d", &out.bev_lifts[0]);
+            bev_rows(&mut rows, g, prefix, "bev_h", &out.bev_lifts[1]);
+            bev_rows(&mut rows, g, prefix, "bev_fused", &out.bev_feat);
+        } else {
+            bev_rows(&mut rows, g, prefix, "bev_feat", &out.bev_feat);
+        }
+        for (t, task) in out.tasks.iter().enumerate() {
+            for (name, map) in task.named() {
+                let key = format!("head.task{t}.{name}");
+                if let Some(want) = g.get(&key) {
+                    rows.push(compare(&format!("{prefix}e2e {key}"), map, want, 2e-4).e2e());
+                }
             }
-            sets.push(s);
+        }
+        if g.contains_key("boxes.bboxes") {
+            let label = format!("{prefix}e2e");
+            let maps = task_maps(&out.tasks, 0);
+            for s in compare_boxes(&label, &maps, g, cfg, gfile, &BoxRule::END_TO_END)? {
+                problems.extend(s.problems.iter().cloned());
+                if !s.diffs.within(&BoxRule::END_TO_END) {
+                    problems.push(format!(
+                        "{}: field diffs beyond the end-to-end bound: {:?}",
+                        s.name, s.diffs
+                    ));
+                }
+                sets.push(s);
+            }
         }
     }
     Ok(PlusParity {

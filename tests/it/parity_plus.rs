@@ -82,7 +82,8 @@ fn bevheight_plus_golden_passes_with_every_tensor_compared() {
         .iter()
         .map(|s| (s.name.as_str(), s.matched))
         .collect();
-    assert_eq!(sets.len(), 3, "{sets:?}");
+    // Pre-NMS per task and final, for the module tree and the fused rewrite.
+    assert_eq!(sets.len(), 6, "{sets:?}");
     assert!(
         report
             .sets
@@ -127,7 +128,10 @@ fn a_moved_value_or_the_wrong_weights_fail_and_name_the_tensor() {
     });
     assert_eq!(
         report.problems,
-        ["tensor `e2e bev_h.crop_y48_80_x0_32` beyond its bound"],
+        [
+            "tensor `e2e bev_h.crop_y48_80_x0_32` beyond its bound",
+            "tensor `fused e2e bev_h.crop_y48_80_x0_32` beyond its bound"
+        ],
         "{:?}",
         report.problems
     );

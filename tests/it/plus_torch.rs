@@ -16,8 +16,9 @@ use std::path::{Path, PathBuf};
 use bevheight::calib;
 use bevheight::detector::Detector;
 use bevheight::geometry::{DROPPED, LiftTable};
+use bevheight::model::fused::FusedBevHeight;
 use bevheight::model::{HeightNetOutput, PoolIndex, task_maps};
-use bevheight::parity::boxes::compare_boxes;
+use bevheight::parity::boxes::{BoxRule, compare_boxes};
 use bevheight::parity::golden::{HostTensor, Tensors, read_all};
 use bevheight::parity::rows::{Row, compare, compare_values, print_rows};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -116,7 +117,7 @@ fn check(preset: &str, state: &Path) -> (Vec<Row>, Vec<String>) {
     let img: Tensor<4> = dev(&input["input.img"], &device);
     let mlp = Tensor::<2>::from_data(TensorData::new(geo.mlp_input.to_vec(), [1, 27]), &device);
     let pools = det.prepare(&geo).expect("pools");
-    let out = model.forward_lifts(img, mlp, &pools);
+    let out = model.forward_lifts(img, mlp.clone(), &pools);
     let logits = out.height_net.height_logits.clone();
     rows.push(compare("img_feats", &out.img_feats, &r["img_feats"], 1e-4));
     rows.push(compare("logits", &logits, &r["logits"], 1e-4));
@@ -161,6 +162,38 @@ fn check(preset: &str, state: &Path) -> (Vec<Row>, Vec<String>) {
         }
     };
     heads(&mut rows, "", &out.tasks);
+    // The fused CPU rewrite the detector runs on flex, against the same reference.
+    let fused = FusedBevHeight::new(model).forward_lifts(
+        dev(&input["input.img"], &device),
+        mlp.clone(),
+        &pools,
+    );
+    rows.push(compare(
+        "img_feats (fused)",
+        &fused.img_feats,
+        &r["img_feats"],
+        1e-4,
+    ));
+    rows.push(compare(
+        "logits (fused)",
+        &fused.height_net.height_logits,
+        &r["logits"],
+        1e-4,
+    ));
+    rows.push(compare(
+        "context (fused)",
+        &fused.height_net.context,
+        &r["context"],
+        1e-4,
+    ));
+    let bev_key = if plus { "bev_fused" } else { "bev_feat" };
+    rows.push(compare(
+        &format!("{bev_key} (fused)"),
+        &fused.bev_feat,
+        &r[bev_key],
+        1e-4,
+    ));
+    heads(&mut rows, " (fused)", &fused.tasks);
 
     // Stages, each fed the reference's own input.
     let ref_out = HeightNetOutput {
@@ -224,8 +257,19 @@ fn check(preset: &str, state: &Path) -> (Vec<Row>, Vec<String>) {
     print_rows(&rows);
 
     // Boxes: pre-NMS per task and final, from our head maps end to end.
-    let sets = compare_boxes("e2e", &task_maps(&out.tasks, 0), &r, &cfg, &ref_path)
+    let rule = BoxRule {
+        centre_m: 1e-3,
+        fields: 2e-4,
+        yaw_rad: 2e-4,
+        score: 1e-5,
+    };
+    let mut sets = compare_boxes("e2e", &task_maps(&out.tasks, 0), &r, &cfg, &ref_path, &rule)
         .unwrap_or_else(|e| panic!("{e:#}"));
+    let fused_maps = task_maps(&fused.tasks, 0);
+    sets.extend(
+        compare_boxes("fused e2e", &fused_maps, &r, &cfg, &ref_path, &rule)
+            .unwrap_or_else(|e| panic!("{e:#}")),
+    );
     let mut problems = Vec::new();
     for s in &sets {
         println!(
@@ -245,7 +289,7 @@ fn check(preset: &str, state: &Path) -> (Vec<Row>, Vec<String>) {
             println!("  {line}");
         }
         problems.extend(s.problems.iter().cloned());
-        if !s.diffs.within(2e-4, 1e-5) {
+        if !s.diffs.within(&rule) {
             problems.push(format!("{}: matched fields differ: {:?}", s.name, s.diffs));
         }
     }

@@ -1,0 +1,1008 @@
+//! Inference convolution with its weights packed once: BatchNorm folded into weights and bias,
+//! bias, residual add and ReLU applied in the epilogue, and no im2col for the wide layers.
+//!
+//! Three ways to run a conv, chosen at pack time from its shape:
+//! - **pointwise** (1×1, stride 1, no padding): one gemm per band of pixels straight on the
+//!   NCHW input;
+//! - **shifted GEMM** (any kernel, stride and dilation, ≥ [`SHIFTED_MIN_CI`] input channels
+//!   per group): the input is zero-padded once (and, for stride `s`, split into its `s × s`
+//!   phase planes, so every tap reads a stride-1 plane); output rows are computed "wide"
+//!   (`row · plane_width + col`), which turns each tap into a contiguous shift of the plane, so
+//!   each tap is one gemm over a band of output rows, accumulated in a scratch block that stays
+//!   in cache; the epilogue then drops the wide columns;
+//! - **im2col** (few input channels per group, e.g. the 3-channel stem): columns built per
+//!   band of output rows, one gemm with `K = ci · kh · kw`.
+//!
+//! Bands run in parallel on rayon, each gemm single-threaded. Groups may be uneven (the head's
+//! merged branch convs: every branch its own input range, output range and channel counts).
+//!
+//! The `gemm` crate does the inner products (runtime-dispatched AVX2 / AVX-512 kernels); the
+//! layout tricks live here because no crate offers an NCHW conv over borrowed buffers.
+
+use rayon::prelude::*;
+
+use super::fmap::Fmap;
+
+/// Fewer input channels per group than this use im2col (one gemm with a deep `K`) instead of
+/// one shallow gemm per tap.
+pub const SHIFTED_MIN_CI: usize = 16;
+
+/// One group of a conv: output channels `co_start..co_start+co_len` read input channels
+/// `ci_start..ci_start+ci_len`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConvGroup {
+    /// First input channel.
+    pub ci_start: usize,
+    /// Input channels.
+    pub ci_len: usize,
+    /// First output channel.
+    pub co_start: usize,
+    /// Output channels.
+    pub co_len: usize,
+    /// Whether the epilogue applies ReLU to this group's outputs.
+    pub relu: bool,
+}
+
+/// The geometry of a 2-D convolution (square stride, dilation and padding per axis).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvGeometry {
+    /// Kernel `[kh, kw]`.
+    pub kernel: [usize; 2],
+    /// Stride `[sh, sw]`.
+    pub stride: [usize; 2],
+    /// Dilation `[dh, dw]`.
+    pub dilation: [usize; 2],
+    /// Zero padding `[top, left, bottom, right]`.
+    pub padding: [usize; 4],
+}
+
+impl ConvGeometry {
+    /// Output `(rows, cols)` for an input of `(h, w)`.
+    pub fn output_size(&self, h: usize, w: usize) -> (usize, usize) {
+        let span = |n: usize, pad: usize, k: usize, d: usize, s: usize| {
+            let full = n + pad;
+            let reach = d * (k - 1) + 1;
+            if full < reach {
+                0
+            } else {
+                (full - reach) / s + 1
+            }
+        };
+        (
+            span(
+                h,
+                self.padding[0] + self.padding[2],
+                self.kernel[0],
+                self.dilation[0],
+                self.stride[0],
+            ),
+            span(
+                w,
+                self.padding[1] + self.padding[3],
+                self.kernel[1],
+                self.dilation[1],
+                self.stride[1],
+            ),
+        )
+    }
+
+    fn taps(&self) -> usize {
+        self.kernel[0] * self.kernel[1]
+    }
+
+    fn is_pointwise(&self) -> bool {
+        self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [0; 4]
+    }
+}
+
+/// How a packed conv runs (chosen from its shape at pack time).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConvStrategy {
+    /// 1×1 stride 1: one gemm on the input.
+    Pointwise,
+    /// One gemm per tap on the padded, phase-split input.
+    Shifted,
+    /// Column buffer per band, one gemm.
+    Im2col,
+}
+
+/// A convolution ready for inference: weights packed per group and tap, bias folded.
+#[derive(Debug, Clone)]
+pub struct PackedConv {
+    in_channels: usize,
+    out_channels: usize,
+    geometry: ConvGeometry,
+    groups: Vec<ConvGroup>,
+    /// Per group, row-major. Shifted / pointwise: `[tap][co][ci]`; im2col: `[co][ci][tap]`.
+    weights: Vec<Vec<f32>>,
+    bias: Vec<f32>,
+    strategy: ConvStrategy,
+}
+
+/// A raw pointer that may cross rayon tasks writing disjoint ranges.
+#[derive(Clone, Copy)]
+struct SendPtr(*mut f32);
+// SAFETY: every task writes a disjoint set of output elements (its band of rows of its
+// groups' channels); the buffer outlives the parallel section.
+unsafe impl Send for SendPtr {}
+unsafe impl Sync for SendPtr {}
+
+impl SendPtr {
+    /// The pointer (a method, so closures capture the wrapper, not the raw field).
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}
+
+impl PackedConv {
+    /// Packs a conv from PyTorch-layout weights `[out, in_per_group, kh, kw]` (one uniform group
+    /// split) with an optional per-output bias and ReLU.
+    ///
+    /// # Panics
+    /// If the weight length does not match the shape.
+    pub fn new(
+        weight: &[f32],
+        bias: Option<&[f32]>,
+        in_channels: usize,
+        out_channels: usize,
+        groups: usize,
+        geometry: ConvGeometry,
+        relu: bool,
+    ) -> Self {
+        let (ci_g, co_g) = (in_channels / groups, out_channels / groups);
+        let table: Vec<ConvGroup> = (0..groups)
+            .map(|g| ConvGroup {
+                ci_start: g * ci_g,
+                ci_len: ci_g,
+                co_start: g * co_g,
+                co_len: co_g,
+                relu,
+            })
+            .collect();
+        Self::from_groups(weight, bias, in_channels, out_channels, table, geometry)
+    }
+
+    /// Packs a conv with an explicit group table; `weight` holds each group's
+    /// `[co_len, ci_len, kh, kw]` block in group order.
+    ///
+    /// # Panics
+    /// If the weight length does not match the table.
+    pub fn from_groups(
+        weight: &[f32],
+        bias: Option<&[f32]>,
+        in_channels: usize,
+        out_channels: usize,
+        groups: Vec<ConvGroup>,
+        geometry: ConvGeometry,
+    ) -> Self {
+        let taps = geometry.taps();
+        let expected: usize = groups.iter().map(|g| g.co_len * g.ci_len * taps).sum();
+        assert_eq!(weight.len(), expected, "conv weight length");
+        let min_ci = groups.iter().map(|g| g.ci_len).min().unwrap_or(0);
+        let strategy = if geometry.is_pointwise() {
+            ConvStrategy::Pointwise
+        } else if min_ci >= SHIFTED_MIN_CI {
+            ConvStrategy::Shifted
+        } else {
+            ConvStrategy::Im2col
+        };
+        let mut offset = 0;
+        let weights = groups
+            .iter()
+            .map(|g| {
+                let n = g.co_len * g.ci_len * taps;
+                let w = &weight[offset..offset + n];
+                offset += n;
+                match strategy {
+                    ConvStrategy::Im2col => w.to_vec(),
+                    _ => {
+                        let mut packed = vec![0.0; n];
+                        for co in 0..g.co_len {
+                            for ci in 0..g.ci_len {
+                                for t in 0..taps {
+                                    packed[(t * g.co_len + co) * g.ci_len + ci] =
+                                        w[(co * g.ci_len + ci) * taps + t];
+                                }
+                            }
+                        }
+                        packed
+                    }
+                }
+            })
+            .collect();
+        Self {
+            in_channels,
+            out_channels,
+            geometry,
+            groups,
+            weights,
+            bias: bias.map_or_else(|| vec![0.0; out_channels], <[f32]>::to_vec),
+            strategy,
+        }
+    }
+
+    /// The strategy picked for this conv's shape.
+    pub fn strategy(&self) -> ConvStrategy {
+        self.strategy
+    }
+
+    /// Output channels.
+    pub fn out_channels(&self) -> usize {
+        self.out_channels
+    }
+
+    /// The folded bias.
+    pub fn bias(&self) -> &[f32] {
+        &self.bias
+    }
+
+    /// `epilogue(conv(x) + bias [+ residual])`.
+    ///
+    /// # Panics
+    /// If `x` has the wrong channel count or `residual` the wrong shape.
+    pub fn forward(&self, x: &Fmap, residual: Option<&Fmap>) -> Fmap {
+        self.forward_with_bias(x, residual, &self.bias)
+    }
+
+    /// [`forward`](Self::forward) with a bias supplied per call (per image: `batch · out`
+    /// values, or `out` shared by all images), e.g. ASPP's image-pool branch folded in.
+    ///
+    /// # Panics
+    /// As [`forward`](Self::forward), or if `bias` has neither length.
+    pub fn forward_with_bias(&self, x: &Fmap, residual: Option<&Fmap>, bias: &[f32]) -> Fmap {
+        assert_eq!(x.channels, self.in_channels, "conv input channels");
+        let (ho, wo) = self.geometry.output_size(x.height, x.width);
+        let mut out = Fmap::zeros(x.batch, self.out_channels, ho, wo);
+        if let Some(r) = residual {
+            assert_eq!(
+                (r.batch, r.channels, r.height, r.width),
+                (x.batch, self.out_channels, ho, wo),
+                "residual shape"
+            );
+        }
+        assert!(
+            bias.len() == self.out_channels || bias.len() == x.batch * self.out_channels,
+            "bias length"
+        );
+        if ho == 0 || wo == 0 {
+            return out;
+        }
+        for b in 0..x.batch {
+            let bias_b = if bias.len() == self.out_channels {
+                bias
+            } else {
+                &bias[b * self.out_channels..(b + 1) * self.out_channels]
+            };
+            let res = residual.map(|r| r.image(b));
+            let input = x.image(b);
+            let dst = out.image_mut(b);
+            match self.strategy {
+                ConvStrategy::Pointwise => self.run_pointwise(input, x.plane(), dst, res, bias_b),
+                ConvStrategy::Shifted => {
+                    self.run_shifted(input, x.height, x.width, dst, ho, wo, res, bias_b)
+                }
+                ConvStrategy::Im2col => {
+                    self.run_im2col(input, x.height, x.width, dst, ho, wo, res, bias_b)
+                }
+            }
+        }
+        out
+    }
+
+    /// Work units `(group, co range, row range)`: enough of them for every thread, each with a
+    /// scratch block of a few hundred KiB.
+    fn units(&self, rows: usize, row_len: usize) -> Vec<(usize, usize, usize, usize, usize)> {
+        let threads = rayon::current_num_threads().max(1);
+        let total_co: usize = self.groups.iter().map(|g| g.co_len).sum();
+        let mut units = Vec::new();
+        for (gi, g) in self.groups.iter().enumerate() {
+            let target = (65_536 / g.co_len.max(1)).clamp(256, 16_384);
+            let mut band = (target / row_len.max(1)).max(1);
+            // Split the rows so the whole conv offers a few units per thread.
+            let share = (g.co_len * threads * 3).div_ceil(total_co.max(1)).max(1);
+            band = band.min(rows.div_ceil(share)).max(1);
+            let bands = rows.div_ceil(band);
+            let co_chunks = if bands * self.groups.len() < 2 * threads && g.co_len >= 64 {
+                (2 * threads).div_ceil(bands).min(g.co_len / 32)
+            } else {
+                1
+            };
+            let co_step = g.co_len.div_ceil(co_chunks.max(1));
+            for r0 in (0..rows).step_by(band) {
+                for c0 in (0..g.co_len).step_by(co_step) {
+                    units.push((gi, c0, co_step.min(g.co_len - c0), r0, band.min(rows - r0)));
+                }
+            }
+        }
+        units
+    }
+
+    /// The epilogue for one block: `dst[co][p] = act(acc[co][p] + bias[co] + res[co][p])`.
+    fn epilogue(
+        acc: &[f32],
+        dst: SendPtr,
+        dst_offset: usize,
+        bias: f32,
+        res: Option<&[f32]>,
+        relu: bool,
+    ) {
+        // SAFETY: the caller's unit owns dst[dst_offset .. dst_offset + acc.len()].
+        let out = unsafe { std::slice::from_raw_parts_mut(dst.get().add(dst_offset), acc.len()) };
+        match (res, relu) {
+            (Some(r), true) => {
+                for ((o, &a), &rv) in out.iter_mut().zip(acc).zip(r) {
+                    *o = (a + bias + rv).max(0.0);
+                }
+            }
+            (Some(r), false) => {
+                for ((o, &a), &rv) in out.iter_mut().zip(acc).zip(r) {
+                    *o = a + bias + rv;
+                }
+            }
+            (None, true) => {
+                for (o, &a) in out.iter_mut().zip(acc) {
+                    *o = (a + bias).max(0.0);
+                }
+            }
+            (None, false) => {
+                for (o, &a) in out.iter_mut().zip(acc) {
+                    *o = a + bias;
+                }
+            }
+        }
+    }
+
+    fn run_pointwise(
+        &self,
+        input: &[f32],
+        plane: usize,
+        dst: &mut [f32],
+        res: Option<&[f32]>,
+        bias: &[f32],
+    ) {
+        let units = self.units(plane, 1);
+        let dst_ptr = SendPtr(dst.as_mut_ptr());
+        units.par_iter().for_each(|&(gi, c0, cn, p0, pn)| {
+            let g = &self.groups[gi];
+            let w = &self.weights[gi][c0 * g.ci_len..];
+            let mut acc = vec![0.0f32; cn * pn];
+            // SAFETY: all strides and extents stay inside `w`, `input` and `acc`.
+            unsafe {
+                gemm::gemm(
+                    cn,
+                    pn,
+                    g.ci_len,
+                    acc.as_mut_ptr(),
+                    1,
+                    pn as isize,
+                    false,
+                    w.as_ptr(),
+                    1,
+                    g.ci_len as isize,
+                    input.as_ptr().add(g.ci_start * plane + p0),
+                    1,
+                    plane as isize,
+                    0.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    gemm::Parallelism::None,
+                );
+            }
+            for c in 0..cn {
+                let co = g.co_start + c0 + c;
+                let off = co * plane + p0;
+                Self::epilogue(
+                    &acc[c * pn..(c + 1) * pn],
+                    dst_ptr,
+                    off,
+                    bias[co],
+                    res.map(|r| &r[off..off + pn]),
+                    g.relu,
+                );
+            }
+        });
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run_shifted(
+        &self,
+        input: &[f32],
+        h: usize,
+        w: usize,
+        dst: &mut [f32],
+        ho: usize,
+        wo: usize,
+        res: Option<&[f32]>,
+        bias: &[f32],
+    ) {
+        let geo = &self.geometry;
+        let [sh, sw] = geo.stride;
+        let [kh, kw] = geo.kernel;
+        let [dh, dw] = geo.dilation;
+        let (hp, wp) = (
+            h + geo.padding[0] + geo.padding[2],
+            w + geo.padding[1] + geo.padding[3],
+        );
+        // Phase planes: plane (py, px) holds padded rows py, py+sh, … and columns px, px+sw, ….
+        let (hq, wq) = (hp.div_ceil(sh), wp.div_ceil(sw));
+        // One spare row: a wide row's read runs past the plane's last row by < wq values.
+        let plane_rows = hq + 1;
+        let chan_len = plane_rows * wq;
+        let mut used = vec![false; sh * sw];
+        for a in 0..kh {
+            for b in 0..kw {
+                used[((a * dh) % sh) * sw + (b * dw) % sw] = true;
+            }
+        }
+        let phase_len = self.in_channels * chan_len;
+        let mut planes = vec![0.0f32; phase_len * sh * sw];
+        let (pt, pl) = (geo.padding[0], geo.padding[1]);
+        planes
+            .par_chunks_mut(chan_len)
+            .enumerate()
+            .for_each(|(idx, plane)| {
+                let (phase, c) = (idx / self.in_channels, idx % self.in_channels);
+                if !used[phase] {
+                    return;
+                }
+                let (py, px) = (phase / sw, phase % sw);
+                let src = &input[c * h * w..(c + 1) * h * w];
+                for i in 0..hq {
+                    let r = i * sh + py;
+                    if r < pt || r - pt >= h {
+                        continue;
+                    }
+                    let row = &src[(r - pt) * w..(r - pt + 1) * w];
+                    let out_row = &mut plane[i * wq..(i + 1) * wq];
+                    if sw == 1 {
+                        out_row[pl..pl + w].copy_from_slice(row);
+                    } else {
+                        for (j, o) in out_row.iter_mut().enumerate() {
+                            let col = j * sw + px;
+                            if col >= pl && col - pl < w {
+                                *o = row[col - pl];
+                            }
+                        }
+                    }
+                }
+            });
+        let taps: Vec<(usize, usize)> = (0..kh)
+            .flat_map(|a| (0..kw).map(move |b| (a, b)))
+            .map(|(a, b)| {
+                let (r, q) = (a * dh, b * dw);
+                let phase = (r % sh) * sw + q % sw;
+                (phase * phase_len, (r / sh) * wq + q / sw)
+            })
+            .collect();
+        let units = self.units(ho, wq);
+        let dst_ptr = SendPtr(dst.as_mut_ptr());
+        let out_plane = ho * wo;
+        units.par_iter().for_each(|&(gi, c0, cn, r0, rn)| {
+            let g = &self.groups[gi];
+            let wts = &self.weights[gi];
+            let n = rn * wq;
+            let mut acc = vec![0.0f32; cn * n];
+            for (t, &(phase_off, shift)) in taps.iter().enumerate() {
+                let lhs = &wts[(t * g.co_len + c0) * g.ci_len..];
+                let rhs_start = phase_off + g.ci_start * chan_len + r0 * wq + shift;
+                debug_assert!(
+                    rhs_start + (g.ci_len - 1) * chan_len + n <= planes.len(),
+                    "shifted read inside the planes"
+                );
+                // SAFETY: the read stays inside `planes` (one spare row per channel plane),
+                // the write inside `acc`.
+                unsafe {
+                    gemm::gemm(
+                        cn,
+                        n,
+                        g.ci_len,
+                        acc.as_mut_ptr(),
+                        1,
+                        n as isize,
+                        t > 0,
+                        lhs.as_ptr(),
+                        1,
+                        g.ci_len as isize,
+                        planes.as_ptr().add(rhs_start),
+                        1,
+                        chan_len as isize,
+                        1.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+            }
+            for c in 0..cn {
+                let co = g.co_start + c0 + c;
+                for i in 0..rn {
+                    let off = co * out_plane + (r0 + i) * wo;
+                    let a = &acc[c * n + i * wq..c * n + i * wq + wo];
+                    Self::epilogue(
+                        a,
+                        dst_ptr,
+                        off,
+                        bias[co],
+                        res.map(|r| &r[off..off + wo]),
+                        g.relu,
+                    );
+                }
+            }
+        });
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run_im2col(
+        &self,
+        input: &[f32],
+        h: usize,
+        w: usize,
+        dst: &mut [f32],
+        ho: usize,
+        wo: usize,
+        res: Option<&[f32]>,
+        bias: &[f32],
+    ) {
+        let geo = self.geometry;
+        let [sh, sw] = geo.stride;
+        let [kh, kw] = geo.kernel;
+        let [dh, dw] = geo.dilation;
+        let (pt, pl) = (geo.padding[0] as isize, geo.padding[1] as isize);
+        let taps = kh * kw;
+        let units = self.units(ho, wo);
+        let dst_ptr = SendPtr(dst.as_mut_ptr());
+        let out_plane = ho * wo;
+        units.par_iter().for_each(|&(gi, c0, cn, r0, rn)| {
+            let g = &self.groups[gi];
+            let k = g.ci_len * taps;
+            let n = rn * wo;
+            let mut cols = vec![0.0f32; k * n];
+            for ci in 0..g.ci_len {
+                let src = &input[(g.ci_start + ci) * h * w..(g.ci_start + ci + 1) * h * w];
+                for a in 0..kh {
+                    for b in 0..kw {
+                        let row_k = (ci * taps + a * kw + b) * n;
+                        for i in 0..rn {
+                            let y = ((r0 + i) * sh + a * dh) as isize - pt;
+                            if y < 0 || y >= h as isize {
+                                continue;
+                            }
+                            let src_row = &src[y as usize * w..(y as usize + 1) * w];
+                            let out = &mut cols[row_k + i * wo..row_k + (i + 1) * wo];
+                            for (j, o) in out.iter_mut().enumerate() {
+                                let x = (j * sw + b * dw) as isize - pl;
+                                if x >= 0 && x < w as isize {
+                                    *o = src_row[x as usize];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            let mut acc = vec![0.0f32; cn * n];
+            let lhs = &self.weights[gi][c0 * k..];
+            // SAFETY: all extents stay inside `lhs`, `cols` and `acc`.
+            unsafe {
+                gemm::gemm(
+                    cn,
+                    n,
+                    k,
+                    acc.as_mut_ptr(),
+                    1,
+                    n as isize,
+                    false,
+                    lhs.as_ptr(),
+                    1,
+                    k as isize,
+                    cols.as_ptr(),
+                    1,
+                    n as isize,
+                    0.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    gemm::Parallelism::None,
+                );
+            }
+            for c in 0..cn {
+                let co = g.co_start + c0 + c;
+                let off = co * out_plane + r0 * wo;
+                Self::epilogue(
+                    &acc[c * n..(c + 1) * n],
+                    dst_ptr,
+                    off,
+                    bias[co],
+                    res.map(|r| &r[off..off + n]),
+                    g.relu,
+                );
+            }
+        });
+    }
+}
+
+/// A transposed conv whose kernel equals its stride (SECONDFPN's upsampling deblocks): every
+/// input pixel writes its own `s × s` block, so it is one gemm and a scatter.
+#[derive(Debug, Clone)]
+pub struct PackedDeconv {
+    in_channels: usize,
+    out_channels: usize,
+    stride: usize,
+    /// `[(co, a, b)][ci]` row-major.
+    weights: Vec<f32>,
+    bias: Vec<f32>,
+    relu: bool,
+}
+
+impl PackedDeconv {
+    /// Packs PyTorch-layout weights `[in, out, s, s]` (scaled per output channel by `scale`)
+    /// with a bias per output channel.
+    ///
+    /// # Panics
+    /// If the weight length does not match.
+    pub fn new(
+        weight: &[f32],
+        scale: &[f32],
+        bias: Vec<f32>,
+        in_channels: usize,
+        out_channels: usize,
+        stride: usize,
+        relu: bool,
+    ) -> Self {
+        let ss = stride * stride;
+        assert_eq!(
+            weight.len(),
+            in_channels * out_channels * ss,
+            "deconv weight"
+        );
+        let mut weights = vec![0.0; weight.len()];
+        for ci in 0..in_channels {
+            for co in 0..out_channels {
+                for t in 0..ss {
+                    weights[(co * ss + t) * in_channels + ci] =
+                        weight[(ci * out_channels + co) * ss + t] * scale[co];
+                }
+            }
+        }
+        Self {
+            in_channels,
+            out_channels,
+            stride,
+            weights,
+            bias,
+            relu,
+        }
+    }
+
+    /// `act(deconv(x) + bias)`.
+    ///
+    /// # Panics
+    /// If `x` has the wrong channel count.
+    pub fn forward(&self, x: &Fmap) -> Fmap {
+        assert_eq!(x.channels, self.in_channels, "deconv input channels");
+        let s = self.stride;
+        let (h, w) = (x.height, x.width);
+        let (ho, wo) = (h * s, w * s);
+        let mut out = Fmap::zeros(x.batch, self.out_channels, ho, wo);
+        let m = self.out_channels * s * s;
+        let plane = h * w;
+        let threads = rayon::current_num_threads().max(1);
+        let band = h.div_ceil(threads * 2).max(1);
+        for b in 0..x.batch {
+            let input = x.image(b);
+            let dst = SendPtr(out.image_mut(b).as_mut_ptr());
+            let bands: Vec<usize> = (0..h).step_by(band).collect();
+            bands.par_iter().for_each(|&r0| {
+                let rn = band.min(h - r0);
+                let n = rn * w;
+                let mut acc = vec![0.0f32; m * n];
+                // SAFETY: extents inside `weights`, `input` and `acc`.
+                unsafe {
+                    gemm::gemm(
+                        m,
+                        n,
+                        self.in_channels,
+                        acc.as_mut_ptr(),
+                        1,
+                        n as isize,
+                        false,
+                        self.weights.as_ptr(),
+                        1,
+                        self.in_channels as isize,
+                        input.as_ptr().add(r0 * w),
+                        1,
+                        plane as isize,
+                        0.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+                for co in 0..self.out_channels {
+                    for a in 0..s {
+                        for bb in 0..s {
+                            let row = &acc[((co * s + a) * s + bb) * n..][..n];
+                            for i in 0..rn {
+                                let y = (r0 + i) * s + a;
+                                for j in 0..w {
+                                    let mut v = row[i * w + j] + self.bias[co];
+                                    if self.relu {
+                                        v = v.max(0.0);
+                                    }
+                                    // SAFETY: rows r0..r0+rn of the output belong to this band.
+                                    unsafe {
+                                        *dst.get().add((co * ho + y) * wo + j * s + bb) = v;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+        }
+        out
+    }
+}
+
+/// 2-D max pooling (square kernel, stride and padding; padding never wins, as PyTorch's).
+pub fn max_pool2d(x: &Fmap, kernel: usize, stride: usize, padding: usize) -> Fmap {
+    let (h, w) = (x.height, x.width);
+    let ho = (h + 2 * padding - kernel) / stride + 1;
+    let wo = (w + 2 * padding - kernel) / stride + 1;
+    let mut out = Fmap::zeros(x.batch, x.channels, ho, wo);
+    out.data
+        .par_chunks_mut(ho * wo)
+        .zip(x.data.par_chunks(h * w))
+        .for_each(|(dst, src)| {
+            for i in 0..ho {
+                let y0 = (i * stride) as isize - padding as isize;
+                for j in 0..wo {
+                    let x0 = (j * stride) as isize - padding as isize;
+                    let mut best = f32::NEG_INFINITY;
+                    for a in 0..kernel as isize {
+                        let y = y0 + a;
+                        if y < 0 || y >= h as isize {
+                            continue;
+                        }
+                        let row = &src[y as usize * w..(y as usize + 1) * w];
+                        for b in 0..kernel as isize {
+                            let xx = x0 + b;
+                            if xx >= 0 && xx < w as isize {
+                                best = best.max(row[xx as usize]);
+                            }
+                        }
+                    }
+                    dst[i * wo + j] = best;
+                }
+            }
+        });
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Direct conv of one image, PyTorch semantics (weights `[out, in/groups, kh, kw]`).
+    #[allow(clippy::too_many_arguments)]
+    fn reference(
+        x: &[f32],
+        ci: usize,
+        h: usize,
+        w: usize,
+        wt: &[f32],
+        bias: &[f32],
+        co: usize,
+        groups: usize,
+        g: ConvGeometry,
+    ) -> (Vec<f32>, usize, usize) {
+        let (ho, wo) = g.output_size(h, w);
+        let (ci_g, co_g) = (ci / groups, co / groups);
+        let [kh, kw] = g.kernel;
+        let mut y = vec![0.0; co * ho * wo];
+        for o in 0..co {
+            let grp = o / co_g;
+            for i in 0..ho {
+                for j in 0..wo {
+                    let mut acc = f64::from(bias[o]);
+                    for c in 0..ci_g {
+                        for a in 0..kh {
+                            for b in 0..kw {
+                                let r = (i * g.stride[0] + a * g.dilation[0]) as isize
+                                    - g.padding[0] as isize;
+                                let q = (j * g.stride[1] + b * g.dilation[1]) as isize
+                                    - g.padding[1] as isize;
+                                if r >= 0 && q >= 0 && (r as usize) < h && (q as usize) < w {
+                                    let xi = ((grp * ci_g + c) * h + r as usize) * w + q as usize;
+                                    let wi = ((o * ci_g + c) * kh + a) * kw + b;
+                                    acc += f64::from(wt[wi]) * f64::from(x[xi]);
+                                }
+                            }
+                        }
+                    }
+                    y[(o * ho + i) * wo + j] = acc as f32;
+                }
+            }
+        }
+        (y, ho, wo)
+    }
+
+    fn values(n: usize, seed: usize) -> Vec<f32> {
+        (0..n)
+            .map(|i| (((i * 7919 + seed * 104_729) % 2003) as f32 / 1001.5) - 1.0)
+            .collect()
+    }
+
+    fn check(ci: usize, co: usize, groups: usize, h: usize, w: usize, g: ConvGeometry) {
+        let wt = values(co * ci / groups * g.kernel[0] * g.kernel[1], 1);
+        let bias = values(co, 2);
+        let x = values(2 * ci * h * w, 3);
+        let res = {
+            let (ho, wo) = g.output_size(h, w);
+            Fmap {
+                batch: 2,
+                channels: co,
+                height: ho,
+                width: wo,
+                data: values(2 * co * ho * wo, 4),
+            }
+        };
+        let conv = PackedConv::new(&wt, Some(&bias), ci, co, groups, g, true);
+        let input = Fmap {
+            batch: 2,
+            channels: ci,
+            height: h,
+            width: w,
+            data: x.clone(),
+        };
+        let got = conv.forward(&input, Some(&res));
+        for b in 0..2 {
+            let (want, ho, wo) = reference(
+                &x[b * ci * h * w..(b + 1) * ci * h * w],
+                ci,
+                h,
+                w,
+                &wt,
+                &bias,
+                co,
+                groups,
+                g,
+            );
+            assert_eq!((got.height, got.width), (ho, wo));
+            for (k, (&gv, &wv)) in got.image(b).iter().zip(&want).enumerate() {
+                let wv = (wv + res.image(b)[k]).max(0.0);
+                assert!(
+                    (gv - wv).abs() <= 1e-4 * (1.0 + wv.abs()),
+                    "{:?} ci {ci} co {co} at {k}: {gv} vs {wv}",
+                    conv.strategy()
+                );
+            }
+        }
+    }
+
+    fn geo(k: usize, s: usize, d: usize, p: usize) -> ConvGeometry {
+        ConvGeometry {
+            kernel: [k, k],
+            stride: [s, s],
+            dilation: [d, d],
+            padding: [p; 4],
+        }
+    }
+
+    #[test]
+    fn every_strategy_matches_the_direct_conv() {
+        check(20, 24, 1, 9, 13, geo(1, 1, 1, 0)); // pointwise
+        check(20, 24, 1, 9, 13, geo(3, 1, 1, 1)); // shifted, stride 1
+        check(32, 8, 1, 11, 10, geo(3, 1, 3, 3)); // shifted, dilated
+        check(16, 12, 1, 11, 13, geo(3, 2, 1, 1)); // shifted, stride 2, odd sizes
+        check(16, 12, 1, 10, 12, geo(1, 2, 1, 0)); // 1×1 stride 2: phase (0, 0) only
+        check(3, 10, 1, 17, 15, geo(7, 2, 1, 3)); // im2col stem
+        check(32, 64, 2, 7, 9, geo(3, 1, 1, 1)); // groups
+        check(4, 6, 2, 7, 9, geo(3, 1, 2, 2)); // im2col, groups, dilated
+    }
+
+    #[test]
+    fn uneven_groups_read_and_write_their_own_ranges() {
+        let g = geo(3, 1, 1, 1);
+        let (h, w) = (6, 7);
+        let groups = vec![
+            ConvGroup {
+                ci_start: 0,
+                ci_len: 16,
+                co_start: 0,
+                co_len: 2,
+                relu: false,
+            },
+            ConvGroup {
+                ci_start: 16,
+                ci_len: 16,
+                co_start: 2,
+                co_len: 1,
+                relu: true,
+            },
+        ];
+        let w0 = values(2 * 16 * 9, 5);
+        let w1 = values(16 * 9, 6);
+        let bias = values(3, 7);
+        let x = values(32 * h * w, 8);
+        let conv = PackedConv::from_groups(
+            &[w0.clone(), w1.clone()].concat(),
+            Some(&bias),
+            32,
+            3,
+            groups,
+            g,
+        );
+        let got = conv.forward(
+            &Fmap {
+                batch: 1,
+                channels: 32,
+                height: h,
+                width: w,
+                data: x.clone(),
+            },
+            None,
+        );
+        let (a, _, _) = reference(&x[..16 * h * w], 16, h, w, &w0, &bias[..2], 2, 1, g);
+        let (b, _, _) = reference(&x[16 * h * w..], 16, h, w, &w1, &bias[2..], 1, 1, g);
+        let want: Vec<f32> = a
+            .into_iter()
+            .chain(b.into_iter().map(|v| v.max(0.0)))
+            .collect();
+        for (gv, wv) in got.data.iter().zip(&want) {
+            assert!((gv - wv).abs() <= 1e-4 * (1.0 + wv.abs()), "{gv} vs {wv}");
+        }
+    }
+
+    #[test]
+    fn deconv_and_max_pool_match_direct_loops() {
+        let (ci, co, s, h, w) = (5, 3, 2, 4, 3);
+        let wt = values(ci * co * s * s, 9);
+        let scale = vec![0.5, 1.0, 2.0];
+        let bias = vec![0.1, -0.2, 0.3];
+        let x = values(ci * h * w, 10);
+        let input = Fmap {
+            batch: 1,
+            channels: ci,
+            height: h,
+            width: w,
+            data: x.clone(),
+        };
+        let got = PackedDeconv::new(&wt, &scale, bias.clone(), ci, co, s, false).forward(&input);
+        for o in 0..co {
+            for y in 0..h * s {
+                for xx in 0..w * s {
+                    let (i, a, j, b) = (y / s, y % s, xx / s, xx % s);
+                    let mut acc = 0.0;
+                    for c in 0..ci {
+                        acc += wt[((c * co + o) * s + a) * s + b] * x[(c * h + i) * w + j];
+                    }
+                    let want = acc * scale[o] + bias[o];
+                    let gv = got.data[(o * h * s + y) * w * s + xx];
+                    assert!((gv - want).abs() < 1e-5, "{gv} vs {want}");
+                }
+            }
+        }
+        let pooled = max_pool2d(&input, 3, 2, 1);
+        assert_eq!((pooled.height, pooled.width), (2, 2));
+        for c in 0..ci {
+            for i in 0..2usize {
+                for j in 0..2usize {
+                    let mut want = f32::NEG_INFINITY;
+                    for y in (2 * i).saturating_sub(1)..(2 * i + 2).min(h) {
+                        for xx in (2 * j).saturating_sub(1)..(2 * j + 2).min(w) {
+                            want = want.max(x[(c * h + y) * w + xx]);
+                        }
+                    }
+                    assert_eq!(pooled.data[(c * 2 + i) * 2 + j], want);
+                }
+            }
+        }
+    }
+}
