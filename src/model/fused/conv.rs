@@ -22,10 +22,11 @@
 use rayon::prelude::*;
 
 use super::fmap::Fmap;
+use super::winograd::WinogradWeights;
 
 /// Fewer input channels per group than this use im2col (one gemm with a deep `K`) instead of
-/// one shallow gemm per tap.
-pub const SHIFTED_MIN_CI: usize = 16;
+/// one shallow gemm per tap, whose output block is re-read once per tap.
+pub const SHIFTED_MIN_CI: usize = 128;
 
 /// One group of a conv: output channels `co_start..co_start+co_len` read input channels
 /// `ci_start..ci_start+ci_len`.
@@ -104,7 +105,17 @@ pub enum ConvStrategy {
     Shifted,
     /// Column buffer per band, one gemm.
     Im2col,
+    /// At most [`DIRECT_MAX_CO`] outputs per group, stride 1: a register-tiled direct conv.
+    Direct,
+    /// 3×3, stride 1, undilated, one group, enough channels ([`WINOGRAD_MIN_HARMONIC`]):
+    /// Winograd F(2×2, 3×3).
+    Winograd,
 }
+
+/// Winograd pays when `ci · co / (ci + co)` reaches this: the multiplies it saves grow with
+/// `ci · co` per pixel, its transforms with `ci + co` (measured: 160×160 and 256×256 convs gain,
+/// 64×64 and 128×128 lose).
+pub const WINOGRAD_MIN_HARMONIC: usize = 72;
 
 /// A convolution ready for inference: weights packed per group and tap, bias folded.
 #[derive(Debug, Clone)]
@@ -113,10 +124,12 @@ pub struct PackedConv {
     out_channels: usize,
     geometry: ConvGeometry,
     groups: Vec<ConvGroup>,
-    /// Per group, row-major. Shifted / pointwise: `[tap][co][ci]`; im2col: `[co][ci][tap]`.
+    /// Per group, row-major. Shifted / pointwise: `[tap][co][ci]`; im2col / direct:
+    /// `[co][ci][tap]`.
     weights: Vec<Vec<f32>>,
     bias: Vec<f32>,
     strategy: ConvStrategy,
+    winograd: Option<WinogradWeights>,
 }
 
 /// A raw pointer that may cross rayon tasks writing disjoint ranges.
@@ -131,6 +144,33 @@ impl SendPtr {
     /// The pointer (a method, so closures capture the wrapper, not the raw field).
     fn get(self) -> *mut f32 {
         self.0
+    }
+}
+
+/// A buffer that parallel tasks write at disjoint indices.
+pub(super) struct SharedMut {
+    ptr: SendPtr,
+    len: usize,
+}
+
+impl SharedMut {
+    /// Borrows `buf` for disjoint parallel writes.
+    pub(super) fn new(buf: &mut [f32]) -> Self {
+        Self {
+            ptr: SendPtr(buf.as_mut_ptr()),
+            len: buf.len(),
+        }
+    }
+
+    /// The values `i .. i + len`, writable.
+    ///
+    /// # Safety
+    /// No other task reads or writes those indices while the slice lives.
+    #[allow(clippy::mut_from_ref)]
+    pub(super) unsafe fn slice_mut(&self, i: usize, len: usize) -> &mut [f32] {
+        assert!(i + len <= self.len, "shared slice inside the buffer");
+        // SAFETY: in bounds (checked), exclusive by the caller's contract.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.get().add(i), len) }
     }
 }
 
@@ -179,22 +219,35 @@ impl PackedConv {
         let expected: usize = groups.iter().map(|g| g.co_len * g.ci_len * taps).sum();
         assert_eq!(weight.len(), expected, "conv weight length");
         let min_ci = groups.iter().map(|g| g.ci_len).min().unwrap_or(0);
+        let max_co = groups.iter().map(|g| g.co_len).max().unwrap_or(0);
+        let winograd_shape = geometry.kernel == [3, 3]
+            && geometry.stride == [1, 1]
+            && geometry.dilation == [1, 1]
+            && geometry.padding.iter().all(|&p| p <= 2)
+            && groups.len() == 1
+            && min_ci * max_co >= WINOGRAD_MIN_HARMONIC * (min_ci + max_co);
         let strategy = if geometry.is_pointwise() {
             ConvStrategy::Pointwise
+        } else if winograd_shape {
+            ConvStrategy::Winograd
+        } else if max_co <= DIRECT_MAX_CO && geometry.stride == [1, 1] {
+            ConvStrategy::Direct
         } else if min_ci >= SHIFTED_MIN_CI {
             ConvStrategy::Shifted
         } else {
             ConvStrategy::Im2col
         };
         let mut offset = 0;
-        let weights = groups
+        let weights: Vec<Vec<f32>> = groups
             .iter()
             .map(|g| {
                 let n = g.co_len * g.ci_len * taps;
                 let w = &weight[offset..offset + n];
                 offset += n;
                 match strategy {
-                    ConvStrategy::Im2col => w.to_vec(),
+                    ConvStrategy::Im2col | ConvStrategy::Direct | ConvStrategy::Winograd => {
+                        w.to_vec()
+                    }
                     _ => {
                         let mut packed = vec![0.0; n];
                         for co in 0..g.co_len {
@@ -210,6 +263,8 @@ impl PackedConv {
                 }
             })
             .collect();
+        let winograd = (strategy == ConvStrategy::Winograd)
+            .then(|| WinogradWeights::new(&weights[0], in_channels, out_channels));
         Self {
             in_channels,
             out_channels,
@@ -218,6 +273,7 @@ impl PackedConv {
             weights,
             bias: bias.map_or_else(|| vec![0.0; out_channels], <[f32]>::to_vec),
             strategy,
+            winograd,
         }
     }
 
@@ -283,6 +339,34 @@ impl PackedConv {
                 }
                 ConvStrategy::Im2col => {
                     self.run_im2col(input, x.height, x.width, dst, ho, wo, res, bias_b)
+                }
+                ConvStrategy::Direct => {
+                    self.run_direct(input, x.height, x.width, dst, ho, wo, res, bias_b)
+                }
+                ConvStrategy::Winograd => {
+                    let wino = self
+                        .winograd
+                        .as_ref()
+                        .expect("invariant: Winograd weights packed with the strategy");
+                    let dst_ptr = SendPtr(dst.as_mut_ptr());
+                    let relu = self.groups[0].relu;
+                    let epilogue = |vals: &[f32], off: usize, co: usize| {
+                        Self::epilogue(
+                            vals,
+                            dst_ptr,
+                            off,
+                            bias_b[co],
+                            res.map(|r| &r[off..off + vals.len()]),
+                            relu,
+                        )
+                    };
+                    wino.run(
+                        input,
+                        [x.height, x.width],
+                        [self.geometry.padding[0], self.geometry.padding[1]],
+                        [ho, wo],
+                        &epilogue,
+                    );
                 }
             }
         }
@@ -417,65 +501,8 @@ impl PackedConv {
         res: Option<&[f32]>,
         bias: &[f32],
     ) {
-        let geo = &self.geometry;
-        let [sh, sw] = geo.stride;
-        let [kh, kw] = geo.kernel;
-        let [dh, dw] = geo.dilation;
-        let (hp, wp) = (
-            h + geo.padding[0] + geo.padding[2],
-            w + geo.padding[1] + geo.padding[3],
-        );
-        // Phase planes: plane (py, px) holds padded rows py, py+sh, … and columns px, px+sw, ….
-        let (hq, wq) = (hp.div_ceil(sh), wp.div_ceil(sw));
-        // One spare row: a wide row's read runs past the plane's last row by < wq values.
-        let plane_rows = hq + 1;
-        let chan_len = plane_rows * wq;
-        let mut used = vec![false; sh * sw];
-        for a in 0..kh {
-            for b in 0..kw {
-                used[((a * dh) % sh) * sw + (b * dw) % sw] = true;
-            }
-        }
-        let phase_len = self.in_channels * chan_len;
-        let mut planes = vec![0.0f32; phase_len * sh * sw];
-        let (pt, pl) = (geo.padding[0], geo.padding[1]);
-        planes
-            .par_chunks_mut(chan_len)
-            .enumerate()
-            .for_each(|(idx, plane)| {
-                let (phase, c) = (idx / self.in_channels, idx % self.in_channels);
-                if !used[phase] {
-                    return;
-                }
-                let (py, px) = (phase / sw, phase % sw);
-                let src = &input[c * h * w..(c + 1) * h * w];
-                for i in 0..hq {
-                    let r = i * sh + py;
-                    if r < pt || r - pt >= h {
-                        continue;
-                    }
-                    let row = &src[(r - pt) * w..(r - pt + 1) * w];
-                    let out_row = &mut plane[i * wq..(i + 1) * wq];
-                    if sw == 1 {
-                        out_row[pl..pl + w].copy_from_slice(row);
-                    } else {
-                        for (j, o) in out_row.iter_mut().enumerate() {
-                            let col = j * sw + px;
-                            if col >= pl && col - pl < w {
-                                *o = row[col - pl];
-                            }
-                        }
-                    }
-                }
-            });
-        let taps: Vec<(usize, usize)> = (0..kh)
-            .flat_map(|a| (0..kw).map(move |b| (a, b)))
-            .map(|(a, b)| {
-                let (r, q) = (a * dh, b * dw);
-                let phase = (r % sh) * sw + q % sw;
-                (phase * phase_len, (r / sh) * wq + q / sw)
-            })
-            .collect();
+        let planes = PhasePlanes::build(input, self.in_channels, h, w, &self.geometry);
+        let wq = planes.pitch;
         let units = self.units(ho, wq);
         let dst_ptr = SendPtr(dst.as_mut_ptr());
         let out_plane = ho * wo;
@@ -484,14 +511,14 @@ impl PackedConv {
             let wts = &self.weights[gi];
             let n = rn * wq;
             let mut acc = vec![0.0f32; cn * n];
-            for (t, &(phase_off, shift)) in taps.iter().enumerate() {
+            for (t, &tap) in planes.taps.iter().enumerate() {
                 let lhs = &wts[(t * g.co_len + c0) * g.ci_len..];
-                let rhs_start = phase_off + g.ci_start * chan_len + r0 * wq + shift;
+                let rhs_start = tap + g.ci_start * planes.chan_len + r0 * wq;
                 debug_assert!(
-                    rhs_start + (g.ci_len - 1) * chan_len + n <= planes.len(),
+                    rhs_start + (g.ci_len - 1) * planes.chan_len + n <= planes.data.len(),
                     "shifted read inside the planes"
                 );
-                // SAFETY: the read stays inside `planes` (one spare row per channel plane),
+                // SAFETY: the read stays inside the planes (a spare row per channel plane),
                 // the write inside `acc`.
                 unsafe {
                     gemm::gemm(
@@ -505,9 +532,9 @@ impl PackedConv {
                         lhs.as_ptr(),
                         1,
                         g.ci_len as isize,
-                        planes.as_ptr().add(rhs_start),
+                        planes.data.as_ptr().add(rhs_start),
                         1,
-                        chan_len as isize,
+                        planes.chan_len as isize,
                         1.0,
                         1.0,
                         false,
@@ -535,6 +562,8 @@ impl PackedConv {
         });
     }
 
+    /// Im2col from the phase planes: every column row is a copy of a plane row (no per-element
+    /// index arithmetic), then one gemm with `K = ci · taps` per band.
     #[allow(clippy::too_many_arguments)]
     fn run_im2col(
         &self,
@@ -547,12 +576,9 @@ impl PackedConv {
         res: Option<&[f32]>,
         bias: &[f32],
     ) {
-        let geo = self.geometry;
-        let [sh, sw] = geo.stride;
-        let [kh, kw] = geo.kernel;
-        let [dh, dw] = geo.dilation;
-        let (pt, pl) = (geo.padding[0] as isize, geo.padding[1] as isize);
-        let taps = kh * kw;
+        let planes = PhasePlanes::build(input, self.in_channels, h, w, &self.geometry);
+        let taps = planes.taps.len();
+        let wq = planes.pitch;
         let units = self.units(ho, wo);
         let dst_ptr = SendPtr(dst.as_mut_ptr());
         let out_plane = ho * wo;
@@ -562,24 +588,12 @@ impl PackedConv {
             let n = rn * wo;
             let mut cols = vec![0.0f32; k * n];
             for ci in 0..g.ci_len {
-                let src = &input[(g.ci_start + ci) * h * w..(g.ci_start + ci + 1) * h * w];
-                for a in 0..kh {
-                    for b in 0..kw {
-                        let row_k = (ci * taps + a * kw + b) * n;
-                        for i in 0..rn {
-                            let y = ((r0 + i) * sh + a * dh) as isize - pt;
-                            if y < 0 || y >= h as isize {
-                                continue;
-                            }
-                            let src_row = &src[y as usize * w..(y as usize + 1) * w];
-                            let out = &mut cols[row_k + i * wo..row_k + (i + 1) * wo];
-                            for (j, o) in out.iter_mut().enumerate() {
-                                let x = (j * sw + b * dw) as isize - pl;
-                                if x >= 0 && x < w as isize {
-                                    *o = src_row[x as usize];
-                                }
-                            }
-                        }
+                let chan = (g.ci_start + ci) * planes.chan_len;
+                for (t, &tap) in planes.taps.iter().enumerate() {
+                    let row_k = &mut cols[(ci * taps + t) * n..(ci * taps + t + 1) * n];
+                    for (i, out) in row_k.chunks_exact_mut(wo).enumerate() {
+                        let start = tap + chan + (r0 + i) * wq;
+                        out.copy_from_slice(&planes.data[start..start + wo]);
                     }
                 }
             }
@@ -622,6 +636,356 @@ impl PackedConv {
                 );
             }
         });
+    }
+
+    /// Groups of at most [`DIRECT_MAX_CO`] outputs (the head's last convs), stride 1: a
+    /// register-tiled direct conv straight on the unpadded input, each input value loaded once
+    /// for all of its group's outputs (a gemm with 1–3 columns wastes most of its kernel, and
+    /// padding a 2304-channel input costs more than the conv).
+    #[allow(clippy::too_many_arguments)]
+    fn run_direct(
+        &self,
+        input: &[f32],
+        h: usize,
+        w: usize,
+        dst: &mut [f32],
+        ho: usize,
+        wo: usize,
+        res: Option<&[f32]>,
+        bias: &[f32],
+    ) {
+        let geo = &self.geometry;
+        let threads = rayon::current_num_threads().max(1);
+        let band = ho.div_ceil(threads * 4).max(1);
+        let units: Vec<(usize, usize)> = (0..self.groups.len())
+            .flat_map(|g| (0..ho).step_by(band).map(move |r0| (g, r0)))
+            .collect();
+        let dst_ptr = SendPtr(dst.as_mut_ptr());
+        let out_plane = ho * wo;
+        let taps: Vec<(isize, isize)> = (0..geo.kernel[0])
+            .flat_map(|a| (0..geo.kernel[1]).map(move |b| (a, b)))
+            .map(|(a, b)| {
+                (
+                    (a * geo.dilation[0]) as isize - geo.padding[0] as isize,
+                    (b * geo.dilation[1]) as isize - geo.padding[1] as isize,
+                )
+            })
+            .collect();
+        units.par_iter().for_each(|&(gi, r0)| {
+            let g = &self.groups[gi];
+            let x = &input[g.ci_start * h * w..(g.ci_start + g.ci_len) * h * w];
+            let stride = direct::row_stride(wo);
+            let mut acc = vec![0.0f32; DIRECT_ROWS * g.co_len * stride];
+            for i0 in (r0..(r0 + band).min(ho)).step_by(DIRECT_ROWS) {
+                let rn = DIRECT_ROWS.min((r0 + band).min(ho) - i0);
+                direct::output_rows(
+                    x,
+                    [g.ci_len, h, w],
+                    [i0, rn],
+                    &taps,
+                    &self.weights[gi],
+                    g.co_len,
+                    wo,
+                    &mut acc,
+                );
+                for r in 0..rn {
+                    for c in 0..g.co_len {
+                        let co = g.co_start + c;
+                        let off = co * out_plane + (i0 + r) * wo;
+                        let a = &acc[(r * g.co_len + c) * stride..][..wo];
+                        Self::epilogue(
+                            a,
+                            dst_ptr,
+                            off,
+                            bias[co],
+                            res.map(|r| &r[off..off + wo]),
+                            g.relu,
+                        );
+                    }
+                }
+            }
+        });
+    }
+}
+
+/// Outputs per group up to which [`ConvStrategy::Direct`] is used.
+pub const DIRECT_MAX_CO: usize = 4;
+/// The direct kernel's widest register tile, pixels.
+const DIRECT_TILE: usize = 128;
+/// Output rows the direct kernel accumulates per pass over the input channels: the loop runs
+/// channel by channel (each channel's rows contiguous, so power-of-two planes cannot map every
+/// channel onto the same cache sets) with the rows' accumulators in L1.
+const DIRECT_ROWS: usize = 8;
+
+/// The input of a conv zero-padded once and, for stride `s`, split into its `s × s` phase planes
+/// (plane `(py, px)` holds padded rows `py, py+s, …` and columns `px, px+s, …`), so that every
+/// tap reads a stride-1 plane: output `(h, w)` of tap `t` is `data[taps[t] + c · chan_len +
+/// h · pitch + w]`.
+struct PhasePlanes {
+    data: Vec<f32>,
+    /// Values per channel plane (its rows, one spare row, times the pitch).
+    chan_len: usize,
+    /// Values per plane row.
+    pitch: usize,
+    /// Offset of every tap's channel-0 read, in kernel order.
+    taps: Vec<usize>,
+}
+
+impl PhasePlanes {
+    fn build(input: &[f32], channels: usize, h: usize, w: usize, geo: &ConvGeometry) -> Self {
+        let [sh, sw] = geo.stride;
+        let [kh, kw] = geo.kernel;
+        let [dh, dw] = geo.dilation;
+        let (hp, wp) = (
+            h + geo.padding[0] + geo.padding[2],
+            w + geo.padding[1] + geo.padding[3],
+        );
+        let (hq, wq) = (hp.div_ceil(sh), wp.div_ceil(sw));
+        // One spare row: a wide row's read runs past the plane's last row by < wq values.
+        let chan_len = (hq + 1) * wq;
+        let mut used = vec![false; sh * sw];
+        for a in 0..kh {
+            for b in 0..kw {
+                used[((a * dh) % sh) * sw + (b * dw) % sw] = true;
+            }
+        }
+        let phase_len = channels * chan_len;
+        let mut data = vec![0.0f32; phase_len * sh * sw];
+        let (pt, pl) = (geo.padding[0], geo.padding[1]);
+        data[..phase_len * sh * sw]
+            .par_chunks_mut(chan_len)
+            .enumerate()
+            .for_each(|(idx, plane)| {
+                let (phase, c) = (idx / channels, idx % channels);
+                if !used[phase] {
+                    return;
+                }
+                let (py, px) = (phase / sw, phase % sw);
+                let src = &input[c * h * w..(c + 1) * h * w];
+                for i in 0..hq {
+                    let r = i * sh + py;
+                    if r < pt || r - pt >= h {
+                        continue;
+                    }
+                    let row = &src[(r - pt) * w..(r - pt + 1) * w];
+                    let out_row = &mut plane[i * wq..(i + 1) * wq];
+                    if sw == 1 {
+                        out_row[pl..pl + w].copy_from_slice(row);
+                    } else {
+                        // Columns j with pl ≤ j·sw + px < pl + w.
+                        let first = (pl.saturating_sub(px)).div_ceil(sw);
+                        for (j, o) in out_row.iter_mut().enumerate().skip(first) {
+                            let col = j * sw + px - pl;
+                            if col >= w {
+                                break;
+                            }
+                            *o = row[col];
+                        }
+                    }
+                }
+            });
+        let taps = (0..kh)
+            .flat_map(|a| (0..kw).map(move |b| (a, b)))
+            .map(|(a, b)| {
+                let (r, q) = (a * dh, b * dw);
+                let phase = (r % sh) * sw + q % sw;
+                phase * phase_len + (r / sh) * wq + q / sw
+            })
+            .collect();
+        Self {
+            data,
+            chan_len,
+            pitch: wq,
+            taps,
+        }
+    }
+}
+
+/// The direct kernel's inner loops, compiled for AVX-512 and AVX2+FMA and picked at run time.
+mod direct {
+    use super::DIRECT_TILE;
+
+    /// Values per accumulator row: the output width rounded to whole widest tiles, plus one
+    /// tile of slack (a tile at the last interior column may run past the row).
+    pub fn row_stride(wo: usize) -> usize {
+        wo.next_multiple_of(DIRECT_TILE) + DIRECT_TILE
+    }
+
+    /// Output rows `i0 .. i0 + rn` of a stride-1 conv with `co ≤ 4` outputs:
+    /// `acc[r][c][j] = Σ_{ci, tap} w[c][ci][tap] · x[ci][i0 + r + dy][j + dx]` (zero outside the
+    /// input) for `j < wo`; `acc` is `[rows][co][row_stride(wo)]`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn output_rows(
+        x: &[f32],
+        dims: [usize; 3],
+        rows: [usize; 2],
+        taps: &[(isize, isize)],
+        wts: &[f32],
+        co: usize,
+        wo: usize,
+        acc: &mut [f32],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F.
+                return unsafe { rows_avx512(x, dims, rows, taps, wts, co, wo, acc) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the CPU has AVX2 and FMA.
+                return unsafe { rows_avx2(x, dims, rows, taps, wts, co, wo, acc) };
+            }
+        }
+        dispatch::<false>(x, dims, rows, taps, wts, co, wo, acc);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn rows_avx512(
+        x: &[f32],
+        dims: [usize; 3],
+        rows: [usize; 2],
+        taps: &[(isize, isize)],
+        wts: &[f32],
+        co: usize,
+        wo: usize,
+        acc: &mut [f32],
+    ) {
+        dispatch::<true>(x, dims, rows, taps, wts, co, wo, acc);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn rows_avx2(
+        x: &[f32],
+        dims: [usize; 3],
+        rows: [usize; 2],
+        taps: &[(isize, isize)],
+        wts: &[f32],
+        co: usize,
+        wo: usize,
+        acc: &mut [f32],
+    ) {
+        dispatch::<true>(x, dims, rows, taps, wts, co, wo, acc);
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn dispatch<const FMA: bool>(
+        x: &[f32],
+        dims: [usize; 3],
+        rows: [usize; 2],
+        taps: &[(isize, isize)],
+        wts: &[f32],
+        co: usize,
+        wo: usize,
+        acc: &mut [f32],
+    ) {
+        match co {
+            1 => tiles::<1, FMA, 64>(x, dims, rows, taps, wts, wo, acc),
+            2 => tiles::<2, FMA, 64>(x, dims, rows, taps, wts, wo, acc),
+            3 => tiles::<3, FMA, 64>(x, dims, rows, taps, wts, wo, acc),
+            4 => tiles::<4, FMA, 64>(x, dims, rows, taps, wts, wo, acc),
+            _ => unreachable!("the direct strategy is chosen for at most 4 outputs"),
+        }
+    }
+
+    #[inline(always)]
+    fn fma<const FMA: bool>(a: f32, v: f32, w: f32) -> f32 {
+        if FMA { v.mul_add(w, a) } else { a + v * w }
+    }
+
+    #[inline(always)]
+    fn tiles<const C: usize, const FMA: bool, const T: usize>(
+        x: &[f32],
+        [ci, h, w]: [usize; 3],
+        [i0, rn]: [usize; 2],
+        taps: &[(isize, isize)],
+        wts: &[f32],
+        wo: usize,
+        acc: &mut [f32],
+    ) {
+        let nt = taps.len();
+        let k = ci * nt;
+        let stride = row_stride(wo);
+        let plane = h * w;
+        acc[..rn * C * stride].fill(0.0);
+        // Per output row, the taps whose input row exists, with their offset in a plane.
+        let valid: Vec<Vec<(usize, isize, isize)>> = (0..rn)
+            .map(|r| {
+                taps.iter()
+                    .enumerate()
+                    .filter_map(|(t, &(dy, dx))| {
+                        let y = (i0 + r) as isize + dy;
+                        (y >= 0 && y < h as isize).then_some((t, y * w as isize + dx, dx))
+                    })
+                    .collect()
+            })
+            .collect();
+        let dx_min = taps.iter().map(|t| t.1).min().unwrap_or(0);
+        let dx_max = taps.iter().map(|t| t.1).max().unwrap_or(0);
+        // Columns where every tap reads inside its row; the rest one by one.
+        let lo = ((-dx_min).max(0) as usize).min(wo);
+        let hi = (w as isize - dx_max).clamp(lo as isize, wo as isize) as usize;
+        let max_off = valid.iter().flatten().map(|v| v.1).max().unwrap_or(0);
+        let mut wc = vec![[0.0f32; C]; nt];
+        for c_in in 0..ci {
+            let chan = (c_in * plane) as isize;
+            for (t, wt) in wc.iter_mut().enumerate() {
+                for (c, v) in wt.iter_mut().enumerate() {
+                    *v = wts[c * k + c_in * nt + t];
+                }
+            }
+            for (r, row_taps) in valid.iter().enumerate() {
+                let acc_r = &mut acc[r * C * stride..(r + 1) * C * stride];
+                let mut j0 = lo;
+                while j0 < hi {
+                    let n = T.min(hi - j0);
+                    // A whole tile may read past its row (into the next, discarded), never
+                    // past the buffer: the last rows of the last channel go column by column.
+                    if chan + max_off + (j0 + T) as isize > x.len() as isize {
+                        break;
+                    }
+                    let mut tile = [[0.0f32; T]; C];
+                    for (c, t) in tile.iter_mut().enumerate() {
+                        t.copy_from_slice(&acc_r[c * stride + j0..c * stride + j0 + T]);
+                    }
+                    let origin = x.as_ptr().wrapping_offset(chan + j0 as isize);
+                    for &(t, off, _) in row_taps {
+                        // SAFETY: `chan + off + j0 + T ≤ x.len()` (checked above for the
+                        // largest offset) and `chan + off + j0 ≥ 0` (j0 ≥ −dx, the row exists).
+                        let xs = unsafe { &*(origin.offset(off) as *const [f32; T]) };
+                        let wt = &wc[t];
+                        for (c, a) in tile.iter_mut().enumerate() {
+                            let wv = wt[c];
+                            for (a, &v) in a.iter_mut().zip(xs) {
+                                *a = fma::<FMA>(*a, v, wv);
+                            }
+                        }
+                    }
+                    for (c, t) in tile.iter().enumerate() {
+                        acc_r[c * stride + j0..c * stride + j0 + n].copy_from_slice(&t[..n]);
+                    }
+                    j0 += n;
+                }
+                for j in (0..lo).chain(j0.max(lo)..wo) {
+                    for &(t, off, dx) in row_taps {
+                        let q = j as isize + dx;
+                        if q < 0 || q >= w as isize {
+                            continue;
+                        }
+                        let v = x[(chan + off + j as isize) as usize];
+                        for c in 0..C {
+                            acc_r[c * stride + j] = fma::<FMA>(acc_r[c * stride + j], v, wc[t][c]);
+                        }
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -839,7 +1203,15 @@ mod tests {
             .collect()
     }
 
-    fn check(ci: usize, co: usize, groups: usize, h: usize, w: usize, g: ConvGeometry) {
+    fn check(
+        ci: usize,
+        co: usize,
+        groups: usize,
+        h: usize,
+        w: usize,
+        g: ConvGeometry,
+        strategy: ConvStrategy,
+    ) {
         let wt = values(co * ci / groups * g.kernel[0] * g.kernel[1], 1);
         let bias = values(co, 2);
         let x = values(2 * ci * h * w, 3);
@@ -854,6 +1226,7 @@ mod tests {
             }
         };
         let conv = PackedConv::new(&wt, Some(&bias), ci, co, groups, g, true);
+        assert_eq!(conv.strategy(), strategy, "ci {ci} co {co}");
         let input = Fmap {
             batch: 2,
             channels: ci,
@@ -897,14 +1270,25 @@ mod tests {
 
     #[test]
     fn every_strategy_matches_the_direct_conv() {
-        check(20, 24, 1, 9, 13, geo(1, 1, 1, 0)); // pointwise
-        check(20, 24, 1, 9, 13, geo(3, 1, 1, 1)); // shifted, stride 1
-        check(32, 8, 1, 11, 10, geo(3, 1, 3, 3)); // shifted, dilated
-        check(16, 12, 1, 11, 13, geo(3, 2, 1, 1)); // shifted, stride 2, odd sizes
-        check(16, 12, 1, 10, 12, geo(1, 2, 1, 0)); // 1×1 stride 2: phase (0, 0) only
-        check(3, 10, 1, 17, 15, geo(7, 2, 1, 3)); // im2col stem
-        check(32, 64, 2, 7, 9, geo(3, 1, 1, 1)); // groups
-        check(4, 6, 2, 7, 9, geo(3, 1, 2, 2)); // im2col, groups, dilated
+        let cases = [
+            (20, 24, 1, 9, 13, geo(1, 1, 1, 0), ConvStrategy::Pointwise),
+            (128, 8, 1, 9, 13, geo(3, 1, 1, 1), ConvStrategy::Shifted),
+            (128, 8, 1, 11, 10, geo(3, 1, 3, 3), ConvStrategy::Shifted), // dilated
+            (128, 12, 1, 11, 13, geo(3, 2, 1, 1), ConvStrategy::Shifted), // stride 2, odd sizes
+            (128, 12, 1, 10, 12, geo(1, 2, 1, 0), ConvStrategy::Shifted), // phase (0, 0) only
+            (20, 24, 1, 9, 13, geo(3, 1, 1, 1), ConvStrategy::Im2col),
+            (3, 10, 1, 17, 15, geo(7, 2, 1, 3), ConvStrategy::Im2col), // the stem
+            (32, 64, 2, 7, 9, geo(3, 1, 1, 1), ConvStrategy::Im2col),  // groups
+            (16, 12, 1, 11, 13, geo(3, 2, 1, 1), ConvStrategy::Im2col), // stride 2
+            (4, 6, 2, 7, 9, geo(3, 1, 2, 2), ConvStrategy::Direct),    // groups, dilated
+            (16, 4, 1, 11, 13, geo(3, 2, 1, 1), ConvStrategy::Im2col), // few outputs, stride 2
+            (40, 3, 1, 37, 45, geo(3, 1, 1, 1), ConvStrategy::Direct), // several tiles
+            (160, 160, 1, 9, 13, geo(3, 1, 1, 1), ConvStrategy::Winograd), // odd sizes
+            (192, 160, 1, 40, 34, geo(3, 1, 1, 1), ConvStrategy::Winograd), // bands split tile rows
+        ];
+        for (ci, co, groups, h, w, g, strategy) in cases {
+            check(ci, co, groups, h, w, g, strategy);
+        }
     }
 
     #[test]

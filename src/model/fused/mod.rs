@@ -12,22 +12,22 @@
 //! - feature maps stay in plain NCHW buffers ([`Fmap`]) between layers.
 //!
 //! The module tree stays the training path (autodiff) and the GPU path; this is for the CPU
-//! (flex) device. The lift (softmax, voxel pooling, BEVHeight++ fusion), the camera-aware MLP
-//! and SE gates and the DCN stay on burn ops.
+//! (flex) device. The lift (softmax, voxel pooling, BEVHeight++ fusion) and the camera-aware
+//! MLP and SE gates stay on burn ops; the DCN has its own kernel ([`deform`]).
 
 pub mod conv;
+pub mod deform;
 pub mod fmap;
 pub mod fold;
+pub mod winograd;
 
 use burn::tensor::activation::{relu, sigmoid};
-use burn::tensor::module::deform_conv2d;
-use burn::tensor::ops::DeformConvOptions;
 use burn::tensor::{Device, Tensor};
 
 use self::conv::{PackedConv, PackedDeconv, max_pool2d};
 pub use self::fmap::Fmap;
 use super::bev_head::{HeadBranch, TaskOutput};
-use super::height_net::{Dcn, HeightNet, HeightNetOutput, SeLayer};
+use super::height_net::{HeightNet, HeightNetOutput, SeLayer};
 use super::resnet::{ResBlock, ResNet};
 use super::second_fpn::{SecondFpn, UpConv};
 use super::{BevHeight, ForwardOutput, PoolIndex};
@@ -172,6 +172,7 @@ struct FusedHeightNet {
     /// The projection's columns for the image-pool branch, `[out][mid]`, BN scale folded.
     project_pool: Vec<f64>,
     offset: PackedConv,
+    dcn: deform::PackedDcn,
     height_layer: PackedConv,
 }
 
@@ -210,6 +211,17 @@ impl FusedHeightNet {
             project,
             project_pool: w_pool,
             offset: fold::conv(&hn.dcn.conv_offset, None, false),
+            dcn: {
+                let [out, in_g, kh, kw] = hn.dcn.weight.dims();
+                deform::PackedDcn::new(
+                    fold::host(hn.dcn.weight.val()),
+                    in_g * hn.dcn.groups,
+                    out,
+                    [kh, kw],
+                    hn.dcn.groups,
+                    hn.dcn.offset_groups,
+                )
+            },
             height_layer: fold::conv(&hn.height_layer, None, false),
         }
     }
@@ -294,12 +306,6 @@ fn se_gate(se: &SeLayer, x_se: Tensor<2>) -> Tensor<2> {
     let [b, c] = x_se.dims();
     let s = x_se.reshape([b, c, 1, 1]);
     sigmoid(se.conv_expand.forward(relu(se.conv_reduce.forward(s)))).reshape([b, c])
-}
-
-/// The DCN on burn's op (flex's `deform_conv2d`).
-fn dcn(d: &Dcn, x: Tensor<4>, offset: Tensor<4>) -> Tensor<4> {
-    let options = DeformConvOptions::new([1, 1], [1, 1], [1, 1], d.groups, d.offset_groups);
-    deform_conv2d(x, offset, d.weight.val(), None, None, options)
 }
 
 /// Where one head output sits: level, first channel, channel count.
@@ -469,11 +475,7 @@ impl FusedBevHeight {
         let h = fused.blocks.iter().fold(h, |h, b| b.forward(h));
         let dcn_in = fused.aspp(&h);
         let dcn_offset = fused.offset.forward(&dcn_in, None);
-        let dcn_out = Fmap::from_tensor(dcn(
-            &hn.dcn,
-            dcn_in.to_tensor(&device),
-            dcn_offset.to_tensor(&device),
-        ));
+        let dcn_out = fused.dcn.forward(&dcn_in, &dcn_offset);
         let height_logits = fused.height_layer.forward(&dcn_out, None);
         HeightNetOutput {
             reduce: x.into_tensor(&device),
