@@ -91,6 +91,9 @@ pub enum BenchCommand {
     RosIngest(super::bench_ros::RosIngestArgs),
     /// Per-frame detector time of the embedded model in one pass and with test-time views.
     Detect(super::bench_detect::DetectBenchArgs),
+    /// The frame path at 1080p: decode (raw bgr8 / rgb8, JPEG), resize to the network input,
+    /// normalise.
+    Frame(super::bench_frame::FrameBenchArgs),
     /// Training-step time (forward, loss, backward, AdamW) of a preset on a DAIR-V2X-I folder,
     /// e.g. the output of `bevheight synth`.
     TrainStep {
@@ -146,6 +149,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         } => super::bench_bag::run(size_mb, repetitions, dir, keep),
         BenchCommand::RosIngest(args) => super::bench_ros::run(&args),
         BenchCommand::Detect(args) => super::bench_detect::run(&args),
+        BenchCommand::Frame(args) => super::bench_frame::run(&args),
         BenchCommand::TrainStep {
             preset,
             data,

@@ -8,6 +8,7 @@ pub mod average;
 pub mod bench;
 pub mod bench_bag;
 pub mod bench_detect;
+pub mod bench_frame;
 pub mod bench_ros;
 pub mod calib;
 pub mod convert;

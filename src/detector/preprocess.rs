@@ -5,8 +5,8 @@
 //!
 //! PIL's bicubic (a = −0.5, support widened when downsampling) is Catmull–Rom; the resize runs
 //! on `fast_image_resize` (SIMD convolution, the filter support widened as PIL does), which
-//! agrees with PIL to ±2 grey levels, not bit for bit (checked in the tests against the
-//! golden's PIL resize).
+//! agrees with PIL to 1 grey level (mean 0.013 on the golden image), not bit for bit (checked
+//! in the tests against the golden's PIL resize, at most 2).
 
 use fast_image_resize::images::{Image, ImageRef};
 use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer};

@@ -128,8 +128,12 @@ fn convert_row(enc: RawEncoding, big_endian: bool, src: &[u8], dst: &mut [u8]) {
     match enc {
         RawEncoding::Rgb8 => dst.copy_from_slice(src),
         RawEncoding::Bgr8 => {
+            // Element assignments (no per-pixel slice copy): this swap is the whole cost of a
+            // bgr8 frame, 2 M pixels at 1080p.
             for (d, s) in px.zip(src.chunks_exact(3)) {
-                d.copy_from_slice(&[s[2], s[1], s[0]]);
+                d[0] = s[2];
+                d[1] = s[1];
+                d[2] = s[0];
             }
         }
         RawEncoding::Rgba8 => {

@@ -117,17 +117,62 @@ fn bench_model_prints_a_row_per_case_and_backend() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
     let rows = crate::support::table_rows(&text);
-    assert_eq!(rows.len(), 4, "two cases × two backends: {text}");
-    assert!(
-        rows.iter().all(|r| r[1] == "flex" && r.len() == 9),
-        "{text}"
+    // On flex each case and backend has two rows: the module tree and the fused rewrite.
+    assert_eq!(
+        rows.len(),
+        8,
+        "two cases × two backends × two engines: {text}"
     );
-    assert!(rows[2][0].contains("64x96"), "{text}");
+    let engines: Vec<&str> = rows.iter().map(|r| r[1]).collect();
+    assert_eq!(engines, ["flex", "flex fused"].repeat(4), "{text}");
+    assert!(rows.iter().all(|r| r.len() == 9), "{text}");
+    assert!(rows[4][0].contains("64x96"), "{text}");
     assert_eq!(text.matches("kept lift points").count(), 2, "{text}");
     for row in &rows {
         let total: f64 = row[8].parse().unwrap();
         assert!(total > 0.0, "{text}");
     }
+    // --fused-only: the rewrite alone, one row per case and backend.
+    let out = bench_model(&["--fused-only", "--iterations", "1", "--warmup", "0"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let rows = crate::support::table_rows(&text);
+    assert_eq!(rows.len(), 1, "{text}");
+    assert_eq!(rows[0][1], "flex fused", "{text}");
+}
+
+#[test]
+fn bench_frame_and_sgemm_print_their_tables() {
+    let out = bin()
+        .args([
+            "bench",
+            "frame",
+            "--width",
+            "320",
+            "--height",
+            "180",
+            "--iterations",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let rows = crate::support::table_rows(&text);
+    let inputs: Vec<&str> = rows.iter().map(|r| r[0]).collect();
+    assert_eq!(inputs, ["bgr8 raw", "rgb8 raw", "JPEG"], "{text}");
+    for row in &rows {
+        // Four stage columns, each "median (p10–p90)" with a positive total.
+        assert_eq!(row.len(), 5, "{text}");
+        let total: f64 = row[4].split(' ').next().unwrap().parse().unwrap();
+        assert!(total > 0.0, "{text}");
+    }
+    let out = bin()
+        .args(["bench", "sgemm", "--n", "128", "--iterations", "2"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && text.contains("GFLOP/s"), "{text}");
 }
 
 #[cfg(not(feature = "cuda"))]
