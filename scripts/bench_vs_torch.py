@@ -69,7 +69,7 @@ def torch_flops(case):
 import sys, torch
 sys.path.insert(0, {HERE!r})
 from bench_torch import case, official_test_ida
-from torch_ref.bevheight import BEVHeight, golden_mats, mlp_input_of
+from torch_ref.bevheight import BEVHeight, GOLDEN, golden_mats, mlp_input_of
 name, cfg = case({case!r})
 m = BEVHeight(cfg).eval()
 total = [0]
@@ -86,7 +86,7 @@ for mod in m.modules():
         mod.register_forward_hook(conv_hook)
     elif isinstance(mod, torch.nn.Linear):
         mod.register_forward_hook(lin_hook)
-(s2e, intrin, _, bda, s2v, ref_h), _ = golden_mats()
+(s2e, intrin, _, bda, s2v, ref_h), _ = golden_mats(GOLDEN)
 ida = official_test_ida(cfg)
 with torch.inference_mode():
     geom = m.backbone.get_geometry(s2e, intrin, ida, bda, s2v, ref_h)
