@@ -113,9 +113,9 @@ pub enum ConvStrategy {
 }
 
 /// Winograd pays when `ci · co / (ci + co)` reaches this: the multiplies it saves grow with
-/// `ci · co` per pixel, its transforms with `ci + co` (measured: 160×160 and 256×256 convs gain,
-/// 64×64 and 128×128 lose).
-pub const WINOGRAD_MIN_HARMONIC: usize = 72;
+/// `ci · co` per pixel, its transforms with `ci + co` (measured on R50 448×768: the head's
+/// 64 → 2304 conv and every ≥ 128-channel block gain, 64×64 convs lose).
+pub const WINOGRAD_MIN_HARMONIC: usize = 60;
 
 /// A convolution ready for inference: weights packed per group and tap, bias folded.
 #[derive(Debug, Clone)]
@@ -452,26 +452,15 @@ impl PackedConv {
             let mut acc = vec![0.0f32; cn * pn];
             // SAFETY: all strides and extents stay inside `w`, `input` and `acc`.
             unsafe {
-                gemm::gemm(
-                    cn,
-                    pn,
-                    g.ci_len,
+                super::sgemm::sgemm(
+                    [cn, pn, g.ci_len],
                     acc.as_mut_ptr(),
-                    1,
-                    pn as isize,
+                    pn,
                     false,
                     w.as_ptr(),
-                    1,
-                    g.ci_len as isize,
+                    g.ci_len,
                     input.as_ptr().add(g.ci_start * plane + p0),
-                    1,
-                    plane as isize,
-                    0.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    gemm::Parallelism::None,
+                    plane,
                 );
             }
             for c in 0..cn {
@@ -521,26 +510,15 @@ impl PackedConv {
                 // SAFETY: the read stays inside the planes (a spare row per channel plane),
                 // the write inside `acc`.
                 unsafe {
-                    gemm::gemm(
-                        cn,
-                        n,
-                        g.ci_len,
+                    super::sgemm::sgemm(
+                        [cn, n, g.ci_len],
                         acc.as_mut_ptr(),
-                        1,
-                        n as isize,
+                        n,
                         t > 0,
                         lhs.as_ptr(),
-                        1,
-                        g.ci_len as isize,
+                        g.ci_len,
                         planes.data.as_ptr().add(rhs_start),
-                        1,
-                        planes.chan_len as isize,
-                        1.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
+                        planes.chan_len,
                     );
                 }
             }
@@ -601,26 +579,15 @@ impl PackedConv {
             let lhs = &self.weights[gi][c0 * k..];
             // SAFETY: all extents stay inside `lhs`, `cols` and `acc`.
             unsafe {
-                gemm::gemm(
-                    cn,
-                    n,
-                    k,
+                super::sgemm::sgemm(
+                    [cn, n, k],
                     acc.as_mut_ptr(),
-                    1,
-                    n as isize,
+                    n,
                     false,
                     lhs.as_ptr(),
-                    1,
-                    k as isize,
+                    k,
                     cols.as_ptr(),
-                    1,
-                    n as isize,
-                    0.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    gemm::Parallelism::None,
+                    n,
                 );
             }
             for c in 0..cn {
@@ -1066,26 +1033,15 @@ impl PackedDeconv {
                 let mut acc = vec![0.0f32; m * n];
                 // SAFETY: extents inside `weights`, `input` and `acc`.
                 unsafe {
-                    gemm::gemm(
-                        m,
-                        n,
-                        self.in_channels,
+                    super::sgemm::sgemm(
+                        [m, n, self.in_channels],
                         acc.as_mut_ptr(),
-                        1,
-                        n as isize,
+                        n,
                         false,
                         self.weights.as_ptr(),
-                        1,
-                        self.in_channels as isize,
+                        self.in_channels,
                         input.as_ptr().add(r0 * w),
-                        1,
-                        plane as isize,
-                        0.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
+                        plane,
                     );
                 }
                 for co in 0..self.out_channels {
@@ -1284,6 +1240,7 @@ mod tests {
             (16, 4, 1, 11, 13, geo(3, 2, 1, 1), ConvStrategy::Im2col), // few outputs, stride 2
             (40, 3, 1, 37, 45, geo(3, 1, 1, 1), ConvStrategy::Direct), // several tiles
             (160, 160, 1, 9, 13, geo(3, 1, 1, 1), ConvStrategy::Winograd), // odd sizes
+            (64, 64, 1, 9, 13, geo(3, 1, 1, 1), ConvStrategy::Im2col), // too few channels
             (192, 160, 1, 40, 34, geo(3, 1, 1, 1), ConvStrategy::Winograd), // bands split tile rows
         ];
         for (ci, co, groups, h, w, g, strategy) in cases {

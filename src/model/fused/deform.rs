@@ -124,26 +124,15 @@ impl PackedDcn {
                         // SAFETY: the extents stay inside the weight, the group's column rows
                         // and its output rows.
                         unsafe {
-                            gemm::gemm(
-                                co_g,
-                                n,
-                                k_g,
+                            super::sgemm::sgemm(
+                                [co_g, n, k_g],
                                 acc.as_mut_ptr().add(g * co_g * n),
-                                1,
-                                n as isize,
+                                n,
                                 false,
                                 self.weight.as_ptr().add(g * co_g * k_g),
-                                1,
-                                k_g as isize,
+                                k_g,
                                 cols.as_ptr().add(g * k_g * n),
-                                1,
-                                n as isize,
-                                0.0,
-                                1.0,
-                                false,
-                                false,
-                                false,
-                                gemm::Parallelism::None,
+                                n,
                             );
                         }
                     }

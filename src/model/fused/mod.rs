@@ -19,6 +19,7 @@ pub mod conv;
 pub mod deform;
 pub mod fmap;
 pub mod fold;
+pub mod sgemm;
 pub mod winograd;
 
 use burn::tensor::activation::{relu, sigmoid};

@@ -183,26 +183,15 @@ impl WinogradWeights {
             for xi in 0..16 {
                 // SAFETY: extents inside U's ξ block, V's ξ block and `m`.
                 unsafe {
-                    gemm::gemm(
-                        cn,
-                        tn,
-                        ci,
+                    super::sgemm::sgemm(
+                        [cn, tn, ci],
                         m.as_mut_ptr().add(xi * cn * tn),
-                        1,
-                        tn as isize,
+                        tn,
                         false,
                         self.u.as_ptr().add((xi * co + c0) * ci),
-                        1,
-                        ci as isize,
+                        ci,
                         v.as_ptr().add(xi * ci * tiles + t0),
-                        1,
-                        tiles as isize,
-                        0.0,
-                        1.0,
-                        false,
-                        false,
-                        false,
-                        gemm::Parallelism::None,
+                        tiles,
                     );
                 }
             }
