@@ -89,6 +89,9 @@ pub enum BenchCommand {
     },
     /// Ingest latency and delivered rate of 1080p frames from rclpy into the node.
     RosIngest(super::bench_ros::RosIngestArgs),
+    /// The node with the embedded model under a 1080p camera stream and pose changes, from an
+    /// rclpy peer: published fraction and stamp-to-detection latency.
+    RosNode(super::bench_ros::RosNodeArgs),
     /// Per-frame detector time of the embedded model in one pass and with test-time views.
     Detect(super::bench_detect::DetectBenchArgs),
     /// The frame path at 1080p: decode (raw bgr8 / rgb8, JPEG), resize to the network input,
@@ -148,6 +151,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             keep,
         } => super::bench_bag::run(size_mb, repetitions, dir, keep),
         BenchCommand::RosIngest(args) => super::bench_ros::run(&args),
+        BenchCommand::RosNode(args) => super::bench_ros::run_node(&args),
         BenchCommand::Detect(args) => super::bench_detect::run(&args),
         BenchCommand::Frame(args) => super::bench_frame::run(&args),
         BenchCommand::TrainStep {
