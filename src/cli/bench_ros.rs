@@ -16,9 +16,9 @@ use anyhow::{Context, anyhow};
 
 use crate::calib;
 
-/// Arguments of `bevheight bench ros-ingest`.
+/// The rclpy peer and what it streams (shared by the ROS benchmarks).
 #[derive(Debug, Clone, clap::Args)]
-pub struct RosIngestArgs {
+pub struct PeerArgs {
     /// The peer script.
     #[arg(long, default_value = "tests/py/ros_peer.py")]
     pub peer: PathBuf,
@@ -31,15 +31,23 @@ pub struct RosIngestArgs {
     /// Its calibration (K for CameraInfo, the pose for /tf_static).
     #[arg(long, default_value = "calib/roadside_example.yaml")]
     pub calib: PathBuf,
+    /// Python interpreter.
+    #[arg(long, default_value = "python3")]
+    pub python: String,
+}
+
+/// Arguments of `bevheight bench ros-ingest`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RosIngestArgs {
+    /// The peer.
+    #[command(flatten)]
+    pub peer: PeerArgs,
     /// The model preset the node runs while it ingests.
     #[arg(long, default_value = "config/models/bevheight_tiny_random.yaml")]
     pub model: PathBuf,
     /// Seconds streamed per case.
     #[arg(long, default_value_t = 5.0)]
     pub seconds: f64,
-    /// Python interpreter.
-    #[arg(long, default_value = "python3")]
-    pub python: String,
 }
 
 struct Case {
@@ -117,8 +125,8 @@ pub fn run(args: &RosIngestArgs) -> anyhow::Result<ExitCode> {
     let model = std::fs::canonicalize(&args.model)
         .with_context(|| format!("model preset {}", args.model.display()))?;
     let setup = Setup::new(
-        &args.image,
-        &args.calib,
+        &args.peer.image,
+        &args.peer.calib,
         &format!("{{preset: {}, random_weights: true}}", model.display()),
     )?;
     let exe = std::env::current_exe().context("this binary's path")?;
@@ -145,8 +153,8 @@ pub fn run(args: &RosIngestArgs) -> anyhow::Result<ExitCode> {
         std::fs::write(&spec_path, spec.to_string())?;
         let domain = (150 + i).to_string();
         let r = run_case(
-            &args.python,
-            &args.peer,
+            &args.peer.python,
+            &args.peer.peer,
             &exe,
             &setup.dir,
             &spec_path,
@@ -186,18 +194,9 @@ pub fn run(args: &RosIngestArgs) -> anyhow::Result<ExitCode> {
 /// Arguments of `bevheight bench ros-node`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RosNodeArgs {
-    /// The peer script.
-    #[arg(long, default_value = "tests/py/ros_peer.py")]
-    pub peer: PathBuf,
-    /// A 1920×1080 image to stream.
-    #[arg(
-        long,
-        default_value = "../shared/golden/official_bevheight/input_image_1920x1080.png"
-    )]
-    pub image: PathBuf,
-    /// Its calibration (K for CameraInfo, the pose for /tf_static).
-    #[arg(long, default_value = "calib/roadside_example.yaml")]
-    pub calib: PathBuf,
+    /// The peer.
+    #[command(flatten)]
+    pub peer: PeerArgs,
     /// The weights the node runs (default: the embedded model's package).
     #[arg(long, default_value = "models/bevheight_synth_tiny_640.bpk")]
     pub weights: PathBuf,
@@ -210,9 +209,6 @@ pub struct RosNodeArgs {
     /// Seconds streamed per case.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
-    /// Python interpreter.
-    #[arg(long, default_value = "python3")]
-    pub python: String,
 }
 
 /// `bench ros-node`: the node with a real model under a camera stream and pose changes, from an
@@ -222,8 +218,8 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
     let weights = std::fs::canonicalize(&args.weights)
         .with_context(|| format!("weights {}", args.weights.display()))?;
     let setup = Setup::new(
-        &args.image,
-        &args.calib,
+        &args.peer.image,
+        &args.peer.calib,
         &format!(
             "{{preset: {}, weights: {}}}",
             super::demo::EMBEDDED_PRESET,
@@ -254,8 +250,8 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
         std::fs::write(&spec_path, spec.to_string())?;
         let domain = (170 + i).to_string();
         let r = run_case(
-            &args.python,
-            &args.peer,
+            &args.peer.python,
+            &args.peer.peer,
             &exe,
             &setup.dir,
             &spec_path,
