@@ -15,7 +15,7 @@ use crate::geometry::{
 };
 use crate::model::config::ModelConfig;
 use crate::model::fused::{Fmap, FusedBevHeight, is_flex_inference};
-use crate::model::{BevHeight, PoolIndex, decode, task_maps};
+use crate::model::{BevHeight, HeightNetOutput, PoolIndex, TaskOutput, decode, task_maps};
 
 /// The default cases of `bench model`: the golden's small network with its BEVHeight++ and
 /// BEVDepth siblings, a mid-size R50 and the official R50 DAIR-V2X-I preset at 864×1536.
@@ -229,7 +229,67 @@ pub const MODEL_STAGES: [&str; 7] = [
     "total",
 ];
 
-/// One timed forward pass, stage by stage; returns milliseconds per [`MODEL_STAGES`] entry.
+/// Stage laps of one timed forward pass, milliseconds per [`MODEL_STAGES`] entry.
+struct StageClock {
+    start: Instant,
+    lap: Instant,
+    ms: [f64; 7],
+    next: usize,
+}
+
+impl StageClock {
+    fn new() -> Self {
+        let now = Instant::now();
+        Self {
+            start: now,
+            lap: now,
+            ms: [0.0; 7],
+            next: 0,
+        }
+    }
+
+    /// Ends the current stage.
+    fn lap(&mut self) {
+        self.ms[self.next] = self.lap.elapsed().as_secs_f64() * 1e3;
+        self.next += 1;
+        self.lap = Instant::now();
+    }
+
+    /// The stage times and the total.
+    fn finish(mut self) -> [f64; 7] {
+        self.ms[6] = self.start.elapsed().as_secs_f64() * 1e3;
+        self.ms
+    }
+}
+
+/// The stages after the height net, the same for both engines: lift + pool, the BEV head
+/// (`head`), decode.
+fn timed_tail(
+    clock: &mut StageClock,
+    model: &BevHeight,
+    cfg: &ModelConfig,
+    hn: &HeightNetOutput,
+    pools: &[PoolIndex],
+    head: impl Fn(Tensor<4>) -> Vec<TaskOutput>,
+) {
+    std::hint::black_box(sync(&hn.height_logits) + sync(&hn.context));
+    clock.lap();
+    let bev = model.lift_and_pool(hn, pools).bev_feat;
+    std::hint::black_box(sync(&bev));
+    clock.lap();
+    let tasks = head(bev);
+    tasks.iter().for_each(|t| {
+        t.named().iter().for_each(|(_, m)| {
+            std::hint::black_box(sync(m));
+        })
+    });
+    clock.lap();
+    let boxes = decode::decode(&task_maps(&tasks, 0), &cfg.decode);
+    std::hint::black_box(boxes);
+    clock.lap();
+}
+
+/// One timed forward pass of burn's module tree, stage by stage.
 fn timed_forward(
     model: &BevHeight,
     cfg: &ModelConfig,
@@ -237,39 +297,20 @@ fn timed_forward(
     mlp: &Tensor<2>,
     pools: &[PoolIndex],
 ) -> [f64; 7] {
-    let mut ms = [0.0; 7];
-    let start = Instant::now();
-    let mut lap = Instant::now();
-    let mut mark = |i: usize, lap: &mut Instant| {
-        ms[i] = lap.elapsed().as_secs_f64() * 1e3;
-        *lap = Instant::now();
-    };
+    let mut clock = StageClock::new();
     let feats = model.backbone.img_backbone.forward(img.clone());
     feats.iter().for_each(|f| {
         std::hint::black_box(sync(f));
     });
-    mark(0, &mut lap);
+    clock.lap();
     let img_feats = model.backbone.img_neck.forward(&feats);
     std::hint::black_box(sync(&img_feats));
-    mark(1, &mut lap);
+    clock.lap();
     let hn = model.backbone.height_net.forward(img_feats, mlp.clone());
-    std::hint::black_box(sync(&hn.height_logits) + sync(&hn.context));
-    mark(2, &mut lap);
-    let bev = model.lift_and_pool(&hn, pools).bev_feat;
-    std::hint::black_box(sync(&bev));
-    mark(3, &mut lap);
-    let tasks = model.head.forward(bev);
-    tasks.iter().for_each(|t| {
-        t.named().iter().for_each(|(_, m)| {
-            std::hint::black_box(sync(m));
-        })
+    timed_tail(&mut clock, model, cfg, &hn, pools, |bev| {
+        model.head.forward(bev)
     });
-    mark(4, &mut lap);
-    let boxes = decode::decode(&task_maps(&tasks, 0), &cfg.decode);
-    std::hint::black_box(boxes);
-    mark(5, &mut lap);
-    ms[6] = start.elapsed().as_secs_f64() * 1e3;
-    ms
+    clock.finish()
 }
 
 /// One engine's timed forward pass (stage milliseconds).
@@ -283,37 +324,18 @@ fn timed_forward_fused(
     mlp: &Tensor<2>,
     pools: &[PoolIndex],
 ) -> [f64; 7] {
-    let mut ms = [0.0; 7];
-    let start = Instant::now();
-    let mut lap = Instant::now();
-    let mut mark = |i: usize, lap: &mut Instant| {
-        ms[i] = lap.elapsed().as_secs_f64() * 1e3;
-        *lap = Instant::now();
-    };
+    let mut clock = StageClock::new();
     let feats = net.backbone(&Fmap::from_tensor(img.clone()));
     std::hint::black_box(&feats);
-    mark(0, &mut lap);
+    clock.lap();
     let img_feats = net.neck(&feats);
     std::hint::black_box(&img_feats);
-    mark(1, &mut lap);
+    clock.lap();
     let hn = net.height_net(&img_feats, mlp.clone());
-    std::hint::black_box(sync(&hn.height_logits) + sync(&hn.context));
-    mark(2, &mut lap);
-    let bev = net.model().lift_and_pool(&hn, pools).bev_feat;
-    std::hint::black_box(sync(&bev));
-    mark(3, &mut lap);
-    let tasks = net.head(bev);
-    tasks.iter().for_each(|t| {
-        t.named().iter().for_each(|(_, m)| {
-            std::hint::black_box(sync(m));
-        })
+    timed_tail(&mut clock, net.model(), cfg, &hn, pools, |bev| {
+        net.head(bev)
     });
-    mark(4, &mut lap);
-    let boxes = decode::decode(&task_maps(&tasks, 0), &cfg.decode);
-    std::hint::black_box(boxes);
-    mark(5, &mut lap);
-    ms[6] = start.elapsed().as_secs_f64() * 1e3;
-    ms
+    clock.finish()
 }
 
 fn bench_model(

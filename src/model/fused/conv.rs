@@ -677,7 +677,7 @@ impl PackedConv {
 
 /// Outputs per group up to which [`ConvStrategy::Direct`] is used.
 pub const DIRECT_MAX_CO: usize = 4;
-/// The direct kernel's widest register tile, pixels.
+/// Row rounding of the direct kernel's accumulators (its register tiles are 64 pixels).
 const DIRECT_TILE: usize = 128;
 /// Output rows the direct kernel accumulates per pass over the input channels: the loop runs
 /// channel by channel (each channel's rows contiguous, so power-of-two planes cannot map every
@@ -808,37 +808,28 @@ mod direct {
         dispatch::<false>(x, dims, rows, taps, wts, co, wo, acc);
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn rows_avx512(
-        x: &[f32],
-        dims: [usize; 3],
-        rows: [usize; 2],
-        taps: &[(isize, isize)],
-        wts: &[f32],
-        co: usize,
-        wo: usize,
-        acc: &mut [f32],
-    ) {
-        dispatch::<true>(x, dims, rows, taps, wts, co, wo, acc);
+    /// An entry point compiled with `$features` (the same kernel, vectorised for them).
+    macro_rules! entry_point {
+        ($name:ident, $features:literal) => {
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = $features)]
+            #[allow(clippy::too_many_arguments)]
+            unsafe fn $name(
+                x: &[f32],
+                dims: [usize; 3],
+                rows: [usize; 2],
+                taps: &[(isize, isize)],
+                wts: &[f32],
+                co: usize,
+                wo: usize,
+                acc: &mut [f32],
+            ) {
+                dispatch::<true>(x, dims, rows, taps, wts, co, wo, acc);
+            }
+        };
     }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn rows_avx2(
-        x: &[f32],
-        dims: [usize; 3],
-        rows: [usize; 2],
-        taps: &[(isize, isize)],
-        wts: &[f32],
-        co: usize,
-        wo: usize,
-        acc: &mut [f32],
-    ) {
-        dispatch::<true>(x, dims, rows, taps, wts, co, wo, acc);
-    }
+    entry_point!(rows_avx512, "avx512f,fma");
+    entry_point!(rows_avx2, "avx2,fma");
 
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
