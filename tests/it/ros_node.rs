@@ -366,8 +366,13 @@ const TINY: &str = concat!(
 
 /// Node parameters with the tiny random-weight model (fast; its boxes mean nothing).
 fn tiny_params(fx: &Fixture, extra: &str) -> PathBuf {
+    model_params(fx, TINY, extra)
+}
+
+/// Node parameters running `preset` with random weights.
+fn model_params(fx: &Fixture, preset: &str, extra: &str) -> PathBuf {
     let text = format!(
-        "/**:\n  ros__parameters:\n    model:\n      preset: {TINY}\n      random_weights: true\n    \
+        "/**:\n  ros__parameters:\n    model:\n      preset: {preset}\n      random_weights: true\n    \
          road_frame: road\n    camera_frame: {CAMERA_FRAME}\n    diagnostics_period_s: 0.2\n{extra}"
     );
     let path = fx.path("params.yaml");
@@ -504,7 +509,9 @@ fn a_publisher_faster_than_the_model_gets_bounded_latency_and_counted_drops() {
         "image_hz": 25.0, "param_hz": 0.0, "seconds": 4.0, "pitches": [12.0],
         "reliable_publisher": false, "kind": "jpeg",
     }));
-    let params = tiny_params(&fx, "");
+    // A model slower than the 40 ms period (the tiny test model keeps up with 25 Hz since the
+    // fused CPU kernels): golden small, about 100 ms a frame on this 2-core machine.
+    let params = model_params(&fx, "bevheight_golden_small", "");
     let r = start(&py, &fx, "stream", 64, &spec, &params).finish(Duration::from_secs(120));
 
     let (before, after) = (&r["before"], &r["diagnostics"]);

@@ -404,6 +404,13 @@ def scenario_detect(p, spec):
     stamp, det = p.until_detected(p.publish_jpeg, spec.get("timeout_s", 20))
     out["jpeg"] = {"stamp_ns": stamp, "detection": det}
     p.spin(1.5)
+    # Markers go out with each frame's detections: a MarkerArray subscription that matched
+    # after those two frames (the model answers faster than discovery) sees the next ones.
+    end = time.monotonic() + spec.get("timeout_s", 20)
+    while spec.get("markers", False) and not p.markers and time.monotonic() < end:
+        p.publish_info()
+        p.publish_jpeg()
+        p.spin(0.3)
     out["labels"] = p.labels
     out["markers"] = [
         {"n": len(m.markers), "first_action": m.markers[0].action if m.markers else None,
