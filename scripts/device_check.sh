@@ -4,10 +4,11 @@
 # per-stage table with the official R50 864×1536 preset on both backends, in one run.
 #
 # The device machine reaches no registry, so it cannot build: `prepare` builds the binary here
-# (`--features wgpu`), strips it and puts it with the golden files it needs in `device-carry/`
-# (git-ignored, under the device tool's 64 MiB carry limit). The `cuda` feature cannot be built
-# on these machines at all: burn 0.22's cubecl-cuda needs cubecl-llvm, whose build script
-# (tracel-llvm-bundler) downloads an LLVM bundle from outside the package registries.
+# (`--features wgpu`), strips it and puts it in `device-carry/` (git-ignored, under the device
+# tool's 64 MiB carry limit); the golden files travel with the working tree (tests/fixtures).
+# The `cuda` feature cannot be built on these machines at all: burn 0.22's cubecl-cuda needs
+# cubecl-llvm, whose build script (tracel-llvm-bundler) downloads an LLVM bundle from outside
+# the package registries.
 #
 #   scripts/device_check.sh prepare            # here, about 30 min of a cold 2-core build
 #   run(command="bash scripts/device_check.sh run", carry=["device-carry"], timeout_s=560)
@@ -18,19 +19,15 @@
 set -u
 here=$(cd "$(dirname "$0")/.." && pwd)
 carry="$here/device-carry"
-golden_files="bevheight_golden.safetensors bevheight_meta.json bevheight_state_dict.safetensors input_tensor_288x512.safetensors"
 
 prepare() {
   set -e
   local target=${CARGO_TARGET_DIR:-$here/target}
   (cd "$here" && cargo build --features wgpu --bin bevheight)
-  mkdir -p "$carry/golden"
+  mkdir -p "$carry"
   # Stripped and xz-compressed: 768 MB with debug info, 128 MB stripped, 28 MB compressed.
   strip -o "$carry/bevheight" "$target/debug/bevheight"
   xz -T2 -6 -f "$carry/bevheight"
-  for f in $golden_files; do
-    cp "$here/../shared/golden/official_bevheight/$f" "$carry/golden/"
-  done
   local size
   size=$(du -sm "$carry" | cut -f1)
   echo "device-carry: ${size} MiB (limit 64)"
@@ -42,7 +39,7 @@ run() {
   local bin=${TMPDIR:-/tmp}/bevheight-device
   python3 -c 'import lzma, shutil, sys; shutil.copyfileobj(lzma.open(sys.argv[1]), open(sys.argv[2], "wb"))' \
     "$carry/bevheight.xz" "$bin" && chmod +x "$bin" || { echo "cannot unpack $carry/bevheight.xz" >&2; exit 1; }
-  local gold="$carry/golden"
+  local gold="$here/tests/fixtures/official_bevheight"
   local deadline=${DEADLINE:-500}
   # The GPU itself, never a software rasterizer wgpu would fall back to; the shortest
   # autotuning of first-use kernels, so that tuning does not eat the steps' time limits.
@@ -66,7 +63,7 @@ run() {
   }
   parity() {
     step "parity_$1" 90 "$bin" parity --golden "$gold/bevheight_golden.safetensors" \
-      --meta "$gold/bevheight_meta.json" --weights "$gold/bevheight_state_dict.safetensors" \
+      --meta "$gold/bevheight_meta.json" --weights "$gold/bevheight.ckpt" \
       --input "$gold/input_tensor_288x512.safetensors" --backend "$1"
   }
   bench_model() {

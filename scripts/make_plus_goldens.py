@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Goldens of BEVHeight++ (model_type 2) and BEVDepth (model_type 0) in the layout of the
-official golden (`../shared/golden/official_bevheight/`), for `bevheight parity`
+official golden (`tests/fixtures/official_bevheight/`), for `bevheight parity`
 (`tests/it/parity_plus.rs`).
 
 No official BEVHeight_Plus golden exists on these machines, so these come from the PyTorch

@@ -38,7 +38,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from torch_ref.resnet import MMDetResNet  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-GOLDEN = os.path.join(REPO, "..", "shared", "golden", "official_bevheight")
+GOLDEN = os.path.join(REPO, "tests", "fixtures", "official_bevheight")
 HEAD_NAMES = ("reg", "height", "dim", "rot", "vel")
 
 
@@ -481,7 +481,8 @@ def validate(golden_dir):
     assert official["ida_aug_conf"]["final_dim"] == [cfg["input"]["height"], cfg["input"]["width"]]
     assert official["backbone_conf"]["img_backbone_conf"]["depth"] == cfg["img_backbone"]["depth"]
     model = BEVHeight(cfg).eval()
-    state = load_file(os.path.join(golden_dir, "bevheight_state_dict.safetensors"))
+    ckpt = torch.load(os.path.join(golden_dir, "bevheight.ckpt"), map_location="cpu")
+    state = {k.removeprefix("model."): v for k, v in ckpt["state_dict"].items()}
     missing, unexpected = model.load_state_dict(state, strict=True)
     print(f"state dict: {len(state)} keys loaded strictly (missing {missing}, unexpected {unexpected})")
     mats, g = golden_mats(golden_dir)

@@ -92,7 +92,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// `rosbags` timing of `path`: (median seconds, messages, bytes), or why it could not run.
 fn rosbags_time(path: &Path, reps: usize) -> Result<(f64, u64, u64), String> {
-    let py = std::env::var("BEVHEIGHT_PYTHON").unwrap_or_else(|_| "python3".into());
+    let py = super::python_interpreter();
     let out = Command::new(&py)
         .arg(ROSBAGS_SCRIPT)
         .arg(path)

@@ -5,7 +5,8 @@
 //! and this binary's `node` with the tiny test model on a private `ROS_DOMAIN_ID`, streams for
 //! a few seconds and reads the node's `/diagnostics` through the peer: frames received
 //! (delivered rate) and the ingest latency (header stamp → decoded frame in the slot,
-//! p50/p95 over the last 200 frames). Needs `python3` with the packages of `.ci/run`.
+//! p50/p95 over the last 200 frames). Needs a Python with the packages of
+//! `tests/py/requirements.txt` (`scripts/test.sh` makes `.venv` with them).
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -25,14 +26,14 @@ pub struct PeerArgs {
     /// A 1920×1080 image to stream.
     #[arg(
         long,
-        default_value = "../shared/golden/official_bevheight/input_image_1920x1080.png"
+        default_value = "tests/fixtures/official_bevheight/input_image_1920x1080.png"
     )]
     pub image: PathBuf,
     /// Its calibration (K for CameraInfo, the pose for /tf_static).
     #[arg(long, default_value = "calib/roadside_example.yaml")]
     pub calib: PathBuf,
-    /// Python interpreter.
-    #[arg(long, default_value = "python3")]
+    /// Python interpreter (default: `BEVHEIGHT_PYTHON`, else `.venv/bin/python`, else `python3`).
+    #[arg(long, default_value_t = super::python_interpreter())]
     pub python: String,
 }
 

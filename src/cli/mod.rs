@@ -25,6 +25,20 @@ pub mod replay;
 pub mod synth;
 pub mod train;
 
+/// The Python interpreter of the benchmarks that run a Python peer or reader: `BEVHEIGHT_PYTHON`
+/// when set, else the repository's `.venv` (made by `scripts/test.sh`) when run from the clone,
+/// else `python3`.
+pub fn python_interpreter() -> String {
+    if let Ok(py) = std::env::var("BEVHEIGHT_PYTHON") {
+        return py;
+    }
+    let venv = std::path::Path::new(".venv/bin/python");
+    if venv.exists() {
+        return venv.display().to_string();
+    }
+    "python3".to_string()
+}
+
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
 #[command(

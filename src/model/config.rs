@@ -1033,7 +1033,7 @@ mod tests {
 
     const GOLDEN_META: &str = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/golden/official_bevheight/bevheight_meta.json"
+        "/tests/fixtures/official_bevheight/bevheight_meta.json"
     );
     const SMALL_PRESET: &str = include_str!(concat!(
         env!("CARGO_MANIFEST_DIR"),

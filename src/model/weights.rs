@@ -552,11 +552,11 @@ mod tests {
     }
 
     /// A preset's module tree against the spec's derived official key listing
-    /// (shared/spec/checkpoint_keys): same key set and shapes. This covers the Bottleneck
+    /// (tests/fixtures/checkpoint_keys): same key set and shapes. This covers the Bottleneck
     /// ResNet-50/101 paths the small golden does not exercise (structure only, not numerics).
     fn assert_tree_matches_listing(preset: &str, listing: &str) {
         let listing = std::fs::read_to_string(format!(
-            "{}/../shared/spec/checkpoint_keys/{listing}",
+            "{}/tests/fixtures/checkpoint_keys/{listing}",
             env!("CARGO_MANIFEST_DIR")
         ))
         .expect("spec key listing");

@@ -36,9 +36,9 @@ fn parse_expected(v: &serde_json::Value) -> Vec<Expected> {
         .collect()
 }
 
-/// Writes the rosbags fixtures into a fresh temp dir; `None` when Python is unavailable (not CI).
-fn fixtures() -> Option<(tempfile::TempDir, Vec<Expected>)> {
-    let py = py::python()?;
+/// Writes the rosbags fixtures into a fresh temp dir.
+fn fixtures() -> (tempfile::TempDir, Vec<Expected>) {
+    let py = py::python();
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("fx");
     let res = py::run(
@@ -54,7 +54,7 @@ fn fixtures() -> Option<(tempfile::TempDir, Vec<Expected>)> {
     let expected = parse_expected(&serde_json::from_str(&text).expect("json"));
     assert_eq!(res["messages"].as_u64(), Some(expected.len() as u64));
     assert!(expected.len() >= 16, "fixture covers every type");
-    Some((dir, expected))
+    (dir, expected)
 }
 
 fn read_all(path: &Path) -> Vec<BagMessage> {
@@ -85,9 +85,7 @@ fn assert_matches_expected(label: &str, got: &[BagMessage], expected: &[Expected
 
 #[test]
 fn reads_bags_written_by_rosbags() {
-    let Some((dir, expected)) = fixtures() else {
-        return;
-    };
+    let (dir, expected) = fixtures();
     let fx = dir.path().join("fx");
     let mut counts: BTreeMap<&str, u64> = BTreeMap::new();
     for e in &expected {
@@ -226,9 +224,7 @@ fn reencode(e: &Expected) -> Vec<u8> {
 
 #[test]
 fn cdr_round_trip_reproduces_rosbags_bytes() {
-    let Some((_dir, expected)) = fixtures() else {
-        return;
-    };
+    let (_dir, expected) = fixtures();
     let mut types = std::collections::BTreeSet::new();
     for e in &expected {
         assert_eq!(
@@ -259,9 +255,7 @@ type Keep = Box<dyn Fn(&Expected) -> bool>;
 
 #[test]
 fn filters_select_topics_types_and_times() {
-    let Some((dir, expected)) = fixtures() else {
-        return;
-    };
+    let (dir, expected) = fixtures();
     let start = expected[3].timestamp;
     let end = expected[expected.len() - 3].timestamp;
     for rel in ["rosbags_mcap", "rosbags_sqlite3", "zstd_no_summary.mcap"] {
@@ -321,10 +315,8 @@ fn write_expected(path: &Path, options: WriterOptions, expected: &[Expected]) {
 
 #[test]
 fn rosbags_and_mcap_read_bags_we_write() {
-    let Some((dir, expected)) = fixtures() else {
-        return;
-    };
-    let py = py::python().expect("checked by fixtures()");
+    let (dir, expected) = fixtures();
+    let py = py::python();
     let cases = [
         (
             "ours_mcap_zstd",
@@ -418,9 +410,7 @@ fn rosbags_and_mcap_read_bags_we_write() {
 
 #[test]
 fn type_hashes_and_layouts_match_rosbags() {
-    let Some(py) = py::python() else {
-        return;
-    };
+    let py = py::python();
     let types = py::run(&py, &["types", "--msg-dir", py::MSG_DIR]);
     let types = types.as_object().expect("map");
     let ours: Vec<&str> = bevheight::msgs::MESSAGE_TYPES

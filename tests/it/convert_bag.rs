@@ -147,7 +147,7 @@ fn converted_bag_holds_the_dataset_as_stored() {
             }
         }
         // rosbags reads the same messages, byte for byte.
-        let Some(python) = py::python() else { continue };
+        let python = py::python();
         let digest = py::digest(&python, &bag);
         let mut theirs: Vec<(String, u64, String)> = digest["rosbags"]
             .as_array()
@@ -545,6 +545,7 @@ fn bench_bag_prints_both_storages_and_rosbags() {
             "--dir",
         ])
         .arg(dir.path())
+        .env("BEVHEIGHT_PYTHON", py::python())
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -559,12 +560,10 @@ fn bench_bag_prints_both_storages_and_rosbags() {
             rows.iter().any(|l| l.contains("bevheight (read)")),
             "{stdout}"
         );
-        if py::python().is_some() {
-            assert!(
-                rows.iter().any(|l| l.contains("rosbags (Python read)")),
-                "{stdout}"
-            );
-        }
+        assert!(
+            rows.iter().any(|l| l.contains("rosbags (Python read)")),
+            "{stdout}"
+        );
     }
     // The generated bags are removed unless --keep.
     assert_eq!(

@@ -13,14 +13,7 @@ use bevheight::model::ModelConfig;
 use burn::tensor::Device;
 use safetensors::SafeTensors;
 
-const GOLDEN: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/golden/official_bevheight"
-);
-
-fn golden(name: &str) -> PathBuf {
-    Path::new(GOLDEN).join(name)
-}
+use crate::support::{official as golden, official_state_dict};
 
 fn repo(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(name)
@@ -181,7 +174,7 @@ fn bad_weights_files_give_named_errors() {
     // Weights of the golden (R18 base 8) into the R50 preset: key shapes named.
     let err = Detector::load(
         "bevheight_r50_dair_102_128x128",
-        Some(&golden("bevheight_state_dict.safetensors")),
+        Some(&official_state_dict()),
         &device,
     )
     .unwrap_err()

@@ -8,7 +8,7 @@ use serde_json::Value;
 fn tiny() -> PathBuf {
     PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/golden/kitti_eval/set_e_tiny"
+        "/tests/fixtures/kitti_eval/set_e_tiny"
     ))
 }
 

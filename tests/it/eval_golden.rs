@@ -1,5 +1,5 @@
 //! The evaluator against the official BEVHeight (DAIR-V2X-I) evaluator's numbers in
-//! `shared/golden/kitti_eval/results.json`: every number of both sets must agree to 0.01 AP.
+//! `tests/fixtures/kitti_eval/results.json`: every number of both sets must agree to 0.01 AP.
 
 use std::path::{Path, PathBuf};
 
@@ -9,7 +9,7 @@ use serde_json::Value;
 fn golden_dir() -> PathBuf {
     PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../shared/golden/kitti_eval"
+        "/tests/fixtures/kitti_eval"
     ))
 }
 
@@ -49,7 +49,7 @@ fn every_golden_number_within_0_01_ap() {
     let results = dir.join("results.json");
     let text = std::fs::read_to_string(&results).unwrap_or_else(|e| {
         panic!(
-            "{}: {e} (the golden data is expected at ../shared next to the crate)",
+            "{}: {e} (the golden data is expected in tests/fixtures/kitti_eval)",
             results.display()
         )
     });

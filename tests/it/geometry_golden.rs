@@ -1,5 +1,5 @@
 //! The DAIR-V2X-I geometry against the official BEVHeight golden data
-//! (`../shared/golden/official_bevheight`, produced by the official code).
+//! (`tests/fixtures/official_bevheight`, produced by the official code).
 
 use std::path::PathBuf;
 
@@ -10,7 +10,7 @@ use nalgebra::{Matrix3, Matrix4};
 use safetensors::{Dtype, SafeTensors};
 
 fn golden_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/golden/official_bevheight")
+    PathBuf::from(crate::support::OFFICIAL_GOLDEN)
 }
 
 struct Golden {

@@ -1,12 +1,12 @@
 //! Numerical parity of the burn BEVHeight port against the official golden data
-//! (`shared/golden/official_bevheight`, produced by ADLab-AutoDrive/BEVHeight @ dfc9cba on CPU).
+//! (`tests/fixtures/official_bevheight`, a copy of the team reference, produced by ADLab-AutoDrive/BEVHeight @ dfc9cba on CPU).
 //!
 //! The comparison itself is `bevheight parity` (`src/parity/`): these tests run the command as
 //! a user would, check that it passes with the official weights and that it fails when the
 //! weights are wrong, and cover weight loading and the conditioning that sets
 //! `bevheight::parity::E2E_TOL`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use bevheight::geometry::{FrustumShape, LiftTable};
@@ -18,14 +18,7 @@ use burn::store::ModuleSnapshot;
 use burn::tensor::{Device, Tensor, TensorData};
 use safetensors::{Dtype, SafeTensors};
 
-const GOLDEN: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/golden/official_bevheight"
-);
-
-fn golden(name: &str) -> PathBuf {
-    Path::new(GOLDEN).join(name)
-}
+use crate::support::{official as golden, official_state_dict};
 
 fn read_all(file: &str) -> Tensors {
     read_tensors(&golden(file)).unwrap_or_else(|e| panic!("{e:#}"))
@@ -77,7 +70,7 @@ fn row<'a>(stdout: &'a str, name: &str) -> &'a str {
 #[cfg(not(feature = "cuda"))]
 #[test]
 fn parity_on_a_backend_not_built_names_the_feature() {
-    let out = parity_command(&golden("bevheight_state_dict.safetensors"))
+    let out = parity_command(&official_state_dict())
         .args(["--backend", "cuda"])
         .output()
         .expect("run bevheight parity");
@@ -88,9 +81,9 @@ fn parity_on_a_backend_not_built_names_the_feature() {
 
 #[test]
 fn golden_parity_command_passes_with_the_official_weights() {
-    for weights in ["bevheight.ckpt", "bevheight_state_dict.safetensors"] {
-        let (code, stdout) = parity(&golden(weights));
-        assert_eq!(code, Some(0), "parity with {weights} failed");
+    for weights in [golden("bevheight.ckpt"), official_state_dict()] {
+        let (code, stdout) = parity(&weights);
+        assert_eq!(code, Some(0), "parity with {} failed", weights.display());
         assert!(stdout.contains("parity: OK"));
         // Every recognised golden tensor has a row, each ending in its verdict.
         for name in [
@@ -127,7 +120,7 @@ fn golden_parity_command_passes_with_the_official_weights() {
 #[test]
 fn golden_parity_command_fails_on_wrong_weights() {
     // One weight of the BEV trunk scaled by 1.01: every downstream tensor moves.
-    let bytes = std::fs::read(golden("bevheight_state_dict.safetensors")).expect("state dict");
+    let bytes = std::fs::read(official_state_dict()).expect("state dict");
     let st = SafeTensors::deserialize(&bytes).expect("safetensors");
     let key = "head.trunk.layer1.0.conv1.weight";
     let scaled: Vec<u8> = st
@@ -183,12 +176,8 @@ fn height_branch_is_ill_conditioned() {
     let cfg = config();
     let g = read_all("bevheight_golden.safetensors");
     let mut model = BevHeight::new(&cfg, &device);
-    weights::load_safetensors(
-        &mut model,
-        &cfg,
-        &golden("bevheight_state_dict.safetensors"),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    weights::load_safetensors(&mut model, &cfg, &official_state_dict())
+        .unwrap_or_else(|e| panic!("{e}"));
     let hn = &model.backbone.height_net;
     let x: Tensor<4> = to_device(&g["height_net.reduce_conv"], &device);
     let mlp: Tensor<2> = to_device(&g["mlp_input_raw"], &device);
@@ -215,7 +204,7 @@ fn lightning_ckpt_loads_the_same_weights() {
     let cfg = config();
     let mut a = BevHeight::new(&cfg, &device);
     let mut b = BevHeight::new(&cfg, &device);
-    let ra = weights::load_safetensors(&mut a, &cfg, &golden("bevheight_state_dict.safetensors"))
+    let ra = weights::load_safetensors(&mut a, &cfg, &official_state_dict())
         .unwrap_or_else(|e| panic!("{e}"));
     let rb = weights::load_lightning_ckpt(&mut b, &cfg, &golden("bevheight.ckpt"))
         .unwrap_or_else(|e| panic!("{e}"));
@@ -246,12 +235,8 @@ fn mismatched_config_names_key_and_both_shapes() {
     let mut cfg = config();
     cfg.head.head_conv = 8; // the file has 16
     let mut model = BevHeight::new(&cfg, &device);
-    let err = weights::load_safetensors(
-        &mut model,
-        &cfg,
-        &golden("bevheight_state_dict.safetensors"),
-    )
-    .expect_err("wrong head width must not load");
+    let err = weights::load_safetensors(&mut model, &cfg, &official_state_dict())
+        .expect_err("wrong head width must not load");
     let WeightsError::Keys { problems, .. } = &err else {
         panic!("{err}")
     };
@@ -265,7 +250,7 @@ fn mismatched_config_names_key_and_both_shapes() {
 #[test]
 fn missing_and_unexpected_keys_are_errors() {
     // Rewrite the state dict without one key and with one extra key.
-    let bytes = std::fs::read(golden("bevheight_state_dict.safetensors")).expect("state dict");
+    let bytes = std::fs::read(official_state_dict()).expect("state dict");
     let st = SafeTensors::deserialize(&bytes).expect("safetensors");
     let drop = "head.shared_conv.bn.running_var";
     let extra = vec![0u8; 8];
@@ -301,12 +286,10 @@ fn missing_and_unexpected_keys_are_errors() {
     assert_eq!(problems.len(), 2, "{err}");
 }
 
-/// Full-size smoke run (ignored in CI: ~10⁹·10² FLOPs): the official R50 DAIR network with
-/// random weights on a 864×1536 input, through a synthetic lift table, to check every shape
-/// of the real configuration and report the CPU time. Run with
-/// `cargo test --test it r50_full_size -- --ignored --nocapture`.
+/// Full-size run: the official R50 DAIR network with random weights on a 864×1536 input,
+/// through a synthetic lift table, to check every shape of the real configuration (its speed is
+/// `bevheight bench model`'s job).
 #[test]
-#[ignore]
 fn r50_full_size_forward_shapes() {
     let device = Device::flex();
     let cfg = ModelConfig::r50_dair_v2x_102();
@@ -327,14 +310,9 @@ fn r50_full_size_forward_shapes() {
     let pool = PoolIndex::new(&LiftTable::from_cells(shape, nx, ny, cells), &device);
     let img = Tensor::<4>::zeros([1, 3, cfg.input.height, cfg.input.width], &device);
     let mlp = Tensor::<2>::zeros([1, 27], &device);
-    let t0 = std::time::Instant::now();
     let out = model.forward(img, mlp, &pool);
     let boxes = model.decode(&out, 0, &cfg.decode);
-    println!(
-        "R50 864×1536 forward + decode: {:.2} s, {} boxes",
-        t0.elapsed().as_secs_f32(),
-        boxes.len()
-    );
+    assert!(boxes.len() <= cfg.decode.post_max_size * cfg.head.tasks.len());
     assert_eq!(out.img_feats.dims(), [1, 512, 54, 96]);
     assert_eq!(out.height_prob.dims(), [1, 90, 54, 96]);
     assert_eq!(out.bev_feat.dims(), [1, 80, 128, 128]);

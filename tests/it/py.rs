@@ -1,40 +1,81 @@
-//! Running `scripts/make_bag_fixtures.py` (rosbags + mcap) from tests.
+//! The Python side of the interop tests: the interpreter, and `scripts/make_bag_fixtures.py`
+//! (rosbags + mcap).
 //!
-//! Python tests need `python3` with `pip install rosbags mcap` (override the interpreter with
-//! `BEVHEIGHT_PYTHON`). Without them a test prints why and returns, except when the `CI`
-//! environment variable is set: then it fails, so CI never skips the interop checks silently.
+//! The interpreter is `BEVHEIGHT_PYTHON` when set, else the repository's own `.venv`, which the
+//! README's test command (`scripts/test.sh`) fills from `tests/py/requirements.txt`. A missing
+//! interpreter or package fails the test with the fix: no interop test skips itself.
 
+use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
+use std::sync::Mutex;
 
 /// Path of the fixture script in this repository.
 pub const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/make_bag_fixtures.py");
 /// The `msg/` folder the types are generated from.
 pub const MSG_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/msg");
+/// The repository's virtual environment, made by `scripts/test.sh`.
+const VENV_PYTHON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/python");
+/// How to get the packages, for the failure messages.
+const FIX: &str = "run the README's test command `scripts/test.sh`, which installs \
+                   tests/py/requirements.txt into .venv, or set BEVHEIGHT_PYTHON to an \
+                   interpreter that has them";
 
-fn interpreter() -> String {
-    std::env::var("BEVHEIGHT_PYTHON").unwrap_or_else(|_| "python3".to_string())
-}
-
-/// The Python interpreter if it has rosbags and mcap; `None` (test skipped) outside CI.
+/// The interpreter the interop tests run.
 ///
 /// # Panics
-/// When `CI` is set and the interpreter or the packages are missing.
-pub fn python() -> Option<String> {
+/// When neither `BEVHEIGHT_PYTHON` nor `.venv` exists.
+pub fn interpreter() -> String {
+    if let Ok(py) = std::env::var("BEVHEIGHT_PYTHON") {
+        return py;
+    }
+    assert!(
+        Path::new(VENV_PYTHON).exists(),
+        "no Python for the interop tests ({VENV_PYTHON} is missing): {FIX}"
+    );
+    VENV_PYTHON.to_string()
+}
+
+/// The interpreter after checking once per run that it imports `modules`.
+///
+/// # Panics
+/// When it cannot, naming the interpreter, the modules and the fix.
+fn with_modules(modules: &'static str) -> String {
+    static CHECKED: Mutex<Option<HashMap<&'static str, Result<(), String>>>> = Mutex::new(None);
     let py = interpreter();
-    let ok = Command::new(&py)
-        .args(["-c", "import rosbags, mcap, numpy"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(py);
+    let mut checked = CHECKED
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let result = checked
+        .get_or_insert_with(HashMap::new)
+        .entry(modules)
+        .or_insert_with(|| {
+            match Command::new(&py)
+                .args(["-c", &format!("import {modules}")])
+                .output()
+            {
+                Ok(o) if o.status.success() => Ok(()),
+                Ok(o) => Err(String::from_utf8_lossy(&o.stderr).trim().to_string()),
+                Err(e) => Err(e.to_string()),
+            }
+        });
+    if let Err(why) = result {
+        panic!("`{py}` cannot import {modules} ({why}): {FIX}");
     }
-    let why = format!("`{py}` with rosbags and mcap is not available (pip install rosbags mcap)");
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set, so the rosbags interop tests must run: {why}");
-    }
-    eprintln!("SKIPPED (not CI): {why}");
-    None
+    py
+}
+
+/// The interpreter with rosbags, mcap and numpy (the bag fixture script).
+pub fn python() -> String {
+    with_modules("rosbags, mcap, numpy")
+}
+
+/// The interpreter with rclpy, the message packages and Cyclone DDS (the ROS 2 peers).
+pub fn rclpy() -> String {
+    with_modules(
+        "rclpy, cyclonedds, numpy, sensor_msgs.msg, diagnostic_msgs.msg, visualization_msgs.msg, \
+         rcl_interfaces.srv, rosgraph_msgs.msg",
+    )
 }
 
 /// Runs the fixture script with `args` and parses its JSON output.

@@ -150,12 +150,10 @@ fn replay_writes_deterministic_stamped_detections() {
     }
 
     // rosbags reads the replay output.
-    if let Some(python) = py::python() {
-        let digest = py::digest(&python, &clean);
-        assert_eq!(digest["message_count"].as_u64(), Some(4));
-        for (topic, t) in digest["topics"].as_object().unwrap() {
-            assert_eq!(t["stored_hash"], t["computed_hash"], "{topic}");
-        }
+    let digest = py::digest(&py::python(), &clean);
+    assert_eq!(digest["message_count"].as_u64(), Some(4));
+    for (topic, t) in digest["topics"].as_object().unwrap() {
+        assert_eq!(t["stored_hash"], t["computed_hash"], "{topic}");
     }
 
     // eval bag: clean and perturbed runs side by side.

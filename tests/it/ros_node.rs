@@ -5,8 +5,8 @@
 //!
 //! Each test spawns the peer (which publishes `/tf_static` before the node starts), then the
 //! built `bevheight` binary, on its own `ROS_DOMAIN_ID`; it stops the node with SIGTERM and
-//! checks that it exits cleanly. Without the Python packages a test prints why and returns,
-//! except when `CI` is set: then it fails.
+//! checks that it exits cleanly. The peers run in the interpreter of `crate::py` (the
+//! repository's `.venv`); without it the tests fail with the fix.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -21,39 +21,14 @@ const PEER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/ros_peer.py");
 const CALIB: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calib/roadside_example.yaml");
 const IMAGE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../shared/golden/official_bevheight/input_image_1920x1080.png"
+    "/tests/fixtures/official_bevheight/input_image_1920x1080.png"
 );
 const WEIGHTS: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../shared/golden/official_bevheight/bevheight_state_dict.safetensors"
+    "/tests/fixtures/official_bevheight/bevheight.ckpt"
 );
 const PRESET: &str = "bevheight_golden_small";
 const CAMERA_FRAME: &str = "camera_optical";
-
-/// The pip line that provides the peer (also in `.ci/run`).
-const PIP: &str = "pip install ros-jazzy-rclpy ros-jazzy-rmw-fastrtps-cpp ros-jazzy-sensor-msgs \
-                   ros-jazzy-diagnostic-msgs ros-jazzy-visualization-msgs cyclonedds==11.0.1 numpy";
-
-fn python() -> Option<String> {
-    let py = std::env::var("BEVHEIGHT_PYTHON").unwrap_or_else(|_| "python3".into());
-    let ok = Command::new(&py)
-        .args([
-            "-c",
-            "import rclpy, cyclonedds, numpy, sensor_msgs.msg, diagnostic_msgs.msg, \
-             visualization_msgs.msg, rcl_interfaces.srv",
-        ])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(py);
-    }
-    let why = format!("`{py}` lacks rclpy / cyclonedds ({PIP})");
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set, so the ROS 2 interop tests must run: {why}");
-    }
-    eprintln!("SKIPPED (not CI): {why}");
-    None
-}
 
 struct Fixture {
     dir: tempfile::TempDir,
@@ -307,7 +282,7 @@ fn count(d: &Value, key: &str) -> u64 {
 
 #[test]
 fn detections_from_rclpy_images_equal_bevheight_detect() {
-    let Some(py) = python() else { return };
+    let py = crate::py::rclpy();
     let fx = Fixture::new();
     let spec = fx.spec(json!({"markers": true}));
     let params = fx.params("    score_threshold: 0.0\n");
@@ -405,7 +380,7 @@ fn refused_with(results: &Value, needle: &str, what: &str) {
 
 #[test]
 fn parameter_sets_change_the_generation_and_invalid_poses_are_refused() {
-    let Some(py) = python() else { return };
+    let py = crate::py::rclpy();
     let fx = Fixture::new();
     let spec = fx.spec(json!({"new_pitch": 14.0}));
     let params = tiny_params(&fx, "");
@@ -439,7 +414,7 @@ fn parameter_sets_change_the_generation_and_invalid_poses_are_refused() {
 
 #[test]
 fn calibration_changes_at_20_hz_never_mix_or_lose_frames() {
-    let Some(py) = python() else { return };
+    let py = crate::py::rclpy();
     let fx = Fixture::new();
     let spec = fx.spec(json!({
         "image_hz": 10.0, "param_hz": 20.0, "seconds": 4.0,
@@ -503,7 +478,7 @@ fn calibration_changes_at_20_hz_never_mix_or_lose_frames() {
 
 #[test]
 fn a_publisher_faster_than_the_model_gets_bounded_latency_and_counted_drops() {
-    let Some(py) = python() else { return };
+    let py = crate::py::rclpy();
     let fx = Fixture::new();
     let spec = fx.spec(json!({
         "image_hz": 25.0, "param_hz": 0.0, "seconds": 4.0, "pitches": [12.0],
@@ -552,7 +527,7 @@ fn a_publisher_faster_than_the_model_gets_bounded_latency_and_counted_drops() {
 
 #[test]
 fn malformed_inputs_are_counted_and_the_node_keeps_running() {
-    let Some(py) = python() else { return };
+    let py = crate::py::rclpy();
     let fx = Fixture::new();
     let spec = fx.spec(json!({}));
     let params = tiny_params(&fx, "");
@@ -600,7 +575,7 @@ fn malformed_inputs_are_counted_and_the_node_keeps_running() {
 
 #[test]
 fn several_cameras_share_one_model_with_their_own_topics() {
-    let Some(py) = python() else { return };
+    let py = crate::py::rclpy();
     let fx = Fixture::new();
     let spec = fx.spec(json!({"topic_prefix": "east/", "diag_suffix": ": east", "timeout_s": 40}));
     let params = tiny_params(

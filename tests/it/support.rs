@@ -1,10 +1,76 @@
 //! Helpers shared by several integration-test modules.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 use bevheight::live::{CameraInfoFields, Roi};
 use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
+
+/// The official golden copied into this repository (trimmed; origin in its README).
+pub const OFFICIAL_GOLDEN: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/fixtures/official_bevheight"
+);
+
+/// A file of the official golden folder.
+pub fn official(name: &str) -> PathBuf {
+    Path::new(OFFICIAL_GOLDEN).join(name)
+}
+
+/// The official state dict as `bevheight_state_dict.safetensors` (keys without `model.`), written
+/// once per test run from the golden's Lightning `bevheight.ckpt` into cargo's test scratch folder:
+/// the repository keeps the weights once.
+///
+/// # Panics
+/// If the checkpoint cannot be read or the file cannot be written.
+pub fn official_state_dict() -> PathBuf {
+    static PATH: OnceLock<PathBuf> = OnceLock::new();
+    PATH.get_or_init(|| {
+        let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("bevheight_state_dict.safetensors");
+        let partial = out.with_extension(format!("{}.partial", std::process::id()));
+        ckpt_to_safetensors(&official("bevheight.ckpt"), &partial);
+        std::fs::rename(&partial, &out).expect("move the state dict into place");
+        out
+    })
+    .clone()
+}
+
+/// Writes the `state_dict` of a Lightning checkpoint as safetensors, `model.` stripped.
+fn ckpt_to_safetensors(ckpt: &Path, out: &Path) {
+    use burn::store::pytorch_reader::{DType as Pt, PytorchReader};
+    let reader = PytorchReader::with_top_level_key(ckpt, "state_dict").expect("official ckpt");
+    let tensors: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = reader
+        .tensors()
+        .iter()
+        .map(|(key, t)| {
+            let dtype = match t.dtype() {
+                Pt::F32 => Dtype::F32,
+                Pt::F64 => Dtype::F64,
+                Pt::I64 => Dtype::I64,
+                Pt::I32 => Dtype::I32,
+                Pt::U8 => Dtype::U8,
+                Pt::Bool => Dtype::BOOL,
+                other => panic!("{key}: dtype {other:?} is not in the official checkpoint"),
+            };
+            let key = key.strip_prefix("model.").unwrap_or(key).to_string();
+            (
+                key,
+                dtype,
+                t.shape().to_vec(),
+                t.read().expect("tensor bytes"),
+            )
+        })
+        .collect();
+    let views: Vec<(String, TensorView<'_>)> = tensors
+        .iter()
+        .map(|(key, dtype, shape, data)| {
+            let view = TensorView::new(*dtype, shape.clone(), data).expect("view");
+            (key.clone(), view)
+        })
+        .collect();
+    safetensors::serialize_to_file(views, None, out).expect("write the state dict");
+}
 
 /// A valid 1920×1080 CameraInfo with camera matrix `k` (row-major) and zero distortion.
 pub fn camera_info(k: [f64; 9]) -> CameraInfoFields<'static> {
