@@ -18,7 +18,7 @@ use super::bench::percentiles;
 use super::demo::{
     EMBEDDED_PRESET, EMBEDDED_TEST_VIEWS, EMBEDDED_WEIGHTS, embedded_test_views, write_heldout,
 };
-use crate::detector::{Backend, Detector, TestView};
+use crate::detector::{Backend, DetectionSettings, Detector, TestView};
 use crate::eval::model::read_frame;
 use crate::train::dataset::{Split, list_ids};
 
@@ -107,7 +107,7 @@ pub fn run(args: &DetectBenchArgs) -> anyhow::Result<ExitCode> {
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     let mut single_total = None;
     for (label, views) in cases() {
-        detector.set_test_views(views)?;
+        detector.set_settings(DetectionSettings::new(0.0, views))?;
         let times = time_case(&detector, &frames, args.iterations)?;
         let base = *single_total.get_or_insert(times.total);
         println!(

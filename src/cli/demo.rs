@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::data::synth::{self, SynthConfig, writer};
-use crate::detector::{Backend, Box3d, Detector, TestView};
+use crate::detector::{Backend, Box3d, DetectionSettings, Detector, TestView};
 use crate::eval::dair::{DEFAULT_SCORE_THRESHOLD, dair_label_to_road_box, read_dair_labels};
 use crate::eval::kitti::{Metric, Overlap};
 use crate::eval::model::{detect_folder, read_frame, score};
@@ -165,7 +165,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         Some(path) => Detector::load_package(path, &device)?,
         None => Detector::load_static(EMBEDDED_PRESET, EMBEDDED_WEIGHTS, &device)?,
     };
-    detector.set_test_views(demo_views(args))?;
+    detector.set_settings(DetectionSettings::new(0.0, demo_views(args)))?;
     let views = detector.test_views().len();
     let model_name = format!(
         "{}{}",

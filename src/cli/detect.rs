@@ -26,9 +26,6 @@ pub struct DetectArgs {
     /// The network.
     #[command(flatten)]
     pub model: ModelArgs,
-    /// Keep only boxes with at least this score in the output (the decoder keeps > 0.1).
-    #[arg(long, default_value_t = 0.0)]
-    pub min_score: f32,
     /// Write `{stem}_boxes.png`, `{stem}_bev.png` and `{stem}_detections.json` here.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -55,10 +52,9 @@ pub fn run(args: &DetectArgs) -> Result<ExitCode> {
             .to_string(),
         image,
     };
-    let mut detections: Detections = detector
+    let detections: Detections = detector
         .detect(&frame, &geometry)
         .with_context(|| format!("detecting in {}", args.image.display()))?;
-    detections.boxes.retain(|b| b.score >= args.min_score);
     let json = serde_json::to_string_pretty(&detections)?;
     println!("{json}");
     tracing::info!(

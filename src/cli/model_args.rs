@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use crate::detector::{Backend, Detector, TestView};
+use crate::detector::{Backend, DetectionSettings, Detector, TestView};
 
-/// `--model`, `--weights`, `--backend`.
+/// `--model`, `--weights`, `--backend` and the [`DetectionSettings`] flags.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ModelArgs {
     /// Model preset: a shipped name (e.g. `bevheight_golden_small`) or a preset YAML file. May be
@@ -33,6 +33,10 @@ pub struct ModelArgs {
     /// lift tables follow) or both, `flip+shift=0,-8`.
     #[arg(long = "test-view", value_name = "VIEW")]
     pub test_views: Vec<TestView>,
+    /// Keep only boxes with at least this score (the node's `score_threshold`; 0 keeps every
+    /// box the decoder keeps, i.e. above the preset's `decode.score_threshold`).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_score: f32,
     /// A further `.bpk` package of the same preset whose head maps are averaged with the main
     /// weights' (an ensemble, repeatable; one more network pass per view each).
     #[arg(long = "ensemble", value_name = "W.bpk")]
@@ -62,13 +66,18 @@ impl ModelArgs {
                  is a .bpk package"
             ),
         };
-        detector.set_test_views(test_views(self.flip_test, &self.test_views))?;
+        detector.set_settings(self.settings())?;
         for member in &self.ensemble {
             detector
                 .add_member_package(member)
                 .with_context(|| format!("--ensemble {}", member.display()))?;
         }
         Ok(detector)
+    }
+
+    /// The detection settings of `--min-score`, `--flip-test` and `--test-view`.
+    pub fn settings(&self) -> DetectionSettings {
+        DetectionSettings::new(self.min_score, test_views(self.flip_test, &self.test_views))
     }
 
     /// A short description for logs.

@@ -17,6 +17,7 @@ pub mod backend;
 pub mod boxes;
 pub mod package;
 pub mod preprocess;
+pub mod settings;
 mod snapshot_cache;
 pub mod test_view;
 
@@ -31,6 +32,7 @@ use serde::{Deserialize, Serialize};
 pub use backend::{Backend, BackendError};
 pub use boxes::Box3d;
 pub use package::{PackageError, resolve_preset};
+pub use settings::{DetectionSettings, ScoreThresholdOutOfRange};
 pub use test_view::TestView;
 
 use snapshot_cache::SnapshotCache;
@@ -60,6 +62,9 @@ pub enum DetectorError {
     /// The lift geometry could not be built for this calibration.
     #[error("geometry: {0}")]
     Geometry(#[from] GeometryError),
+    /// A detection setting out of range.
+    #[error(transparent)]
+    Settings(#[from] ScoreThresholdOutOfRange),
     /// Test-time flipping needs a BEV grid (and head grid) symmetric about `y = 0`.
     #[error(
         "test-time flip needs a BEV grid symmetric about y = 0, but the preset's grid y is \
@@ -124,7 +129,8 @@ pub struct Detections {
     pub frame_id: String,
     /// Calibration generation of the geometry used.
     pub generation: u64,
-    /// Boxes after the decoder's score threshold and NMS, best first within a task.
+    /// Boxes after the decoder's score threshold and NMS and the settings' score threshold,
+    /// best first within a task.
     pub boxes: Vec<Box3d>,
     /// Stage times.
     pub timings: StageTimings,
@@ -149,7 +155,7 @@ pub struct Detector {
     class_names: Vec<String>,
     pools: SnapshotCache<Vec<PoolIndex>>,
     views: SnapshotCache<Vec<ViewData>>,
-    test_views: Vec<TestView>,
+    settings: DetectionSettings,
     /// The networks each view runs: this model first, then the ensemble members; the fused
     /// CPU rewrite on flex ([`InferenceNet::for_device`]).
     nets: Vec<InferenceNet>,
@@ -227,39 +233,36 @@ impl Detector {
             class_names,
             pools: SnapshotCache::new(),
             views: SnapshotCache::new(),
-            test_views: Vec::new(),
+            settings: DetectionSettings::default(),
             nets,
         }
     }
 
-    /// Turns test-time flipping on or off ([`set_test_views`](Self::set_test_views) with
-    /// [`TestView::FLIP`] alone, or none): every frame also runs flipped left to right with the
-    /// mirrored calibration and the two passes' head maps are averaged before decoding
-    /// (CenterPoint's flip test), at twice the network time.
+    /// Sets what [`detect`](Self::detect) keeps and which extra passes it runs (by default
+    /// every box the decoder keeps, one pass). Each test-time view runs beside the frame as it
+    /// is; the head maps are averaged (heatmaps as probabilities, headings as axes, see
+    /// [`average_views`]) and decoded once.
     ///
     /// # Errors
-    /// As [`set_test_views`](Self::set_test_views).
-    pub fn set_flip_test(&mut self, on: bool) -> Result<(), DetectorError> {
-        self.set_test_views(if on { vec![TestView::FLIP] } else { Vec::new() })
-    }
-
-    /// Sets the extra passes of test-time augmentation (none by default). Each frame runs as
-    /// it is and once per view; the head maps are averaged (heatmaps as probabilities,
-    /// headings as axes, see [`average_views`]) and decoded once.
-    ///
-    /// # Errors
+    /// [`DetectorError::Settings`] for a score threshold outside `[0, 1]`,
     /// [`DetectorError::FlipNeedsSymmetricGrid`] for a mirrored view when the preset's grid
     /// is not centred on `y = 0` (the mirrored view would cover other ground).
-    pub fn set_test_views(&mut self, views: Vec<TestView>) -> Result<(), DetectorError> {
-        if views.iter().any(|v| v.mirror) && !self.config.is_symmetric_in_y() {
+    pub fn set_settings(&mut self, settings: DetectionSettings) -> Result<(), DetectorError> {
+        settings.check_score_threshold()?;
+        if settings.test_views.iter().any(|v| v.mirror) && !self.config.is_symmetric_in_y() {
             return Err(DetectorError::FlipNeedsSymmetricGrid {
                 lower: self.config.grid.y[0],
                 upper: self.config.grid.y[1],
                 pc_range_y: self.config.decode.pc_range[1],
             });
         }
-        self.test_views = views;
+        self.settings = settings;
         Ok(())
+    }
+
+    /// The settings in effect.
+    pub fn settings(&self) -> &DetectionSettings {
+        &self.settings
     }
 
     /// Adds a network of the same preset whose head maps are averaged with this one's (an
@@ -300,9 +303,9 @@ impl Detector {
         self.nets.len()
     }
 
-    /// The extra test-time passes ([`set_test_views`](Self::set_test_views)).
+    /// The extra test-time passes ([`set_settings`](Self::set_settings)).
     pub fn test_views(&self) -> &[TestView] {
-        &self.test_views
+        &self.settings.test_views
     }
 
     /// The model configuration.
@@ -355,7 +358,7 @@ impl Detector {
             .get_or_try_insert(geometry.id, || -> Result<_, DetectorError> {
                 Ok(self.upload_pools(geometry))
             })?;
-        if !self.test_views.is_empty() {
+        if !self.settings.test_views.is_empty() {
             self.prepare_views(geometry)?;
         }
         Ok(pool)
@@ -365,7 +368,8 @@ impl Detector {
     fn prepare_views(&self, geometry: &Geometry) -> Result<Arc<Vec<ViewData>>, DetectorError> {
         self.views.get_or_try_insert(geometry.id, || {
             let mirrored = mirror_calibration(&geometry.calibration);
-            self.test_views
+            self.settings
+                .test_views
                 .iter()
                 .map(|view| {
                     let mut ida = geometry.ida;
@@ -471,14 +475,11 @@ impl Detector {
             .clone()
             .map(|net| head_maps(net, img.clone(), mlp.clone(), &pool))
             .collect();
-        if !self.test_views.is_empty() {
+        let views = &self.settings.test_views;
+        if !views.is_empty() {
             let data = self.prepare_views(geometry)?;
-            let flipped = self
-                .test_views
-                .iter()
-                .any(|v| v.mirror)
-                .then(|| mirror_image(image));
-            for (view, data) in self.test_views.iter().zip(data.iter()) {
+            let flipped = views.iter().any(|v| v.mirror).then(|| mirror_image(image));
+            for (view, data) in views.iter().zip(data.iter()) {
                 let source = match (&flipped, view.mirror) {
                     (Some(f), true) => f,
                     _ => image,
@@ -504,6 +505,7 @@ impl Detector {
         let t_net = Instant::now();
         let boxes = decode::decode(&maps, &self.config.decode)
             .iter()
+            .filter(|d| self.settings.keeps(d.score))
             .map(|d| Box3d::from_detection(d, &self.class_names))
             .collect();
         let t_dec = Instant::now();

@@ -89,12 +89,11 @@ pub struct NodeConfig {
     pub random_weights: bool,
     /// Compute backend.
     pub backend: crate::detector::Backend,
-    /// Extra test-time passes per frame.
-    pub test_views: Vec<crate::detector::TestView>,
+    /// What the detector publishes (`score_threshold`) and its test-time passes
+    /// (`model.test_views`): the settings every detection path shares.
+    pub detection: crate::detector::DetectionSettings,
     /// Output / road frame.
     pub road_frame: String,
-    /// Score threshold.
-    pub score_threshold: f32,
     /// Diagnostics period, seconds.
     pub diagnostics_period_s: f64,
     /// Frames older than this (seconds) are dropped when inference is free; `None` = never.
@@ -215,9 +214,8 @@ impl NodeConfig {
             backend: backend
                 .parse()
                 .map_err(|e| bad("model.backend", format!("{backend:?}: {e}")))?,
-            test_views,
+            detection: crate::detector::DetectionSettings::new(score as f32, test_views),
             road_frame: p.str_or("road_frame", "road")?,
-            score_threshold: score as f32,
             diagnostics_period_s: period,
             max_frame_age_s: (age > 0.0).then_some(age),
             calibration_sync_timeout_s: sync,
@@ -241,7 +239,7 @@ mod tests {
         .unwrap();
         let c = NodeConfig::from_params(&p).unwrap();
         assert_eq!(
-            c.test_views,
+            c.detection.test_views,
             vec![
                 crate::detector::TestView::FLIP,
                 crate::detector::TestView {
@@ -261,7 +259,13 @@ mod tests {
             "{err}"
         );
         let p = parse_params_yaml("/**: {ros__parameters: {}}", "/bevheight").unwrap();
-        assert!(NodeConfig::from_params(&p).unwrap().test_views.is_empty());
+        assert!(
+            NodeConfig::from_params(&p)
+                .unwrap()
+                .detection
+                .test_views
+                .is_empty()
+        );
     }
 
     #[test]

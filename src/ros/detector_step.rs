@@ -47,8 +47,8 @@ pub fn load(config: &NodeConfig) -> anyhow::Result<Box<dyn DetectStep>> {
             )
         })?;
     detector
-        .set_test_views(config.test_views.clone())
-        .context("model.test_views")?;
+        .set_settings(config.detection.clone())
+        .context("score_threshold / model.test_views")?;
     Ok(Box::new(DetectorStep::new(detector)))
 }
 

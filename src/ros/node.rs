@@ -361,7 +361,7 @@ pub fn run(
         ("road_frame", ParamValue::String(config.road_frame.clone())),
         (
             "score_threshold",
-            ParamValue::Double(f64::from(config.score_threshold)),
+            ParamValue::Double(f64::from(config.detection.score_threshold)),
         ),
         (
             "diagnostics_period_s",
@@ -463,7 +463,7 @@ pub fn run(
         if let Err(e) = p.label_info.publish(convert::label_info_msg(
             &config.road_frame,
             &classes,
-            config.score_threshold,
+            config.detection.score_threshold,
         )) {
             warn!("label_info: {e:?}");
         }
@@ -564,7 +564,7 @@ pub fn run(
             Arc::clone(&shutdown),
             Arc::clone(&wake),
         );
-        let (road, threshold) = (config.road_frame.clone(), config.score_threshold);
+        let road = config.road_frame.clone();
         let sync = SyncInputs {
             tf: Arc::clone(&tf),
             timeout: Duration::from_secs_f64(config.calibration_sync_timeout_s),
@@ -572,9 +572,7 @@ pub fn run(
         std::thread::Builder::new()
             .name("bevheight-inference".into())
             .spawn(move || {
-                inference_loop(
-                    &cams, &pubs, &node, step, &road, threshold, &sync, &shutdown, &wake,
-                );
+                inference_loop(&cams, &pubs, &node, step, &road, &sync, &shutdown, &wake);
             })
             .context("start the inference thread")?
     };
@@ -671,7 +669,6 @@ fn inference_loop(
     node: &Node,
     mut step: Box<dyn DetectStep>,
     road_frame: &str,
-    threshold: f32,
     sync: &SyncInputs,
     shutdown: &AtomicBool,
     wake: &Wake,
@@ -741,11 +738,7 @@ fn inference_loop(
                     continue;
                 }
             };
-            let boxes: Vec<_> = out
-                .boxes
-                .into_iter()
-                .filter(|b| b.score >= threshold)
-                .collect();
+            let boxes = out.boxes;
             if let Err(e) = pubs
                 .detections
                 .publish(convert::detections_msg(stamp, road_frame, &boxes))

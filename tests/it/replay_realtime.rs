@@ -1,7 +1,8 @@
-//! `replay --realtime` against a real `bevheight node` process (RustDDS on both sides): a
-//! converted synthetic bag is played at a twentieth of its pace into the node running the shipped
-//! model; the recorded detections must be those the offline replay computes for the same
-//! frames, stamped like their images and logged at the simulated time they arrived; rclpy
+//! One detection path: a converted synthetic bag through the running node (`replay --realtime`
+//! against a real `bevheight node` process, RustDDS on both sides, at a twentieth of the bag's
+//! pace), through `bevheight replay` and, frame by frame, through `bevheight detect`, all with the
+//! shipped model and one score threshold, gives the same boxes; the node's are stamped like
+//! their images and logged at the simulated time they arrived; rclpy
 //! (Fast DDS) sees the player's `/clock` follow the bag's time line. Without a node the player
 //! says what it waited for and leaves no bag.
 
@@ -11,10 +12,10 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use bevheight::bag::{BagReader, ReadFilter, StorageFormat};
-use bevheight::detector::Detector;
+use bevheight::data::convert::dair;
+use bevheight::detector::Detections;
 use bevheight::msgs::diagnostic_msgs::DiagnosticArray;
 use bevheight::msgs::vision_msgs::Detection3DArray;
-use bevheight::replay::run::{ReplayOptions, replay};
 
 use crate::convert_bag::{convert_fixture, synth_fixture};
 
@@ -24,6 +25,8 @@ const WEIGHTS: &str = concat!(
 );
 const PRESET: &str = "bevheight_synth_tiny_640";
 const FRAMES: usize = 4;
+/// The node's `score_threshold` and the `--min-score` of `replay` and `detect`.
+const THRESHOLD: &str = "0.3";
 
 /// Subscribes `/clock` (best effort, like rclpy's TimeSource) until its stdin closes (or
 /// `argv[1]` seconds pass) and prints how many it got and the first and last time.
@@ -45,25 +48,6 @@ while time.time() < end and not done.is_set():
 print(json.dumps({"n": len(got), "first": got[0] if got else None, "last": got[-1] if got else None,
                   "sorted": got == sorted(got)}), flush=True)
 "#;
-
-fn rclpy() -> Option<String> {
-    let py = std::env::var("BEVHEIGHT_PYTHON").unwrap_or_else(|_| "python3".into());
-    let ok = Command::new(&py)
-        .args(["-c", "import rclpy, rosgraph_msgs.msg"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(py);
-    }
-    let why =
-        format!("`{py}` lacks rclpy (pip install ros-jazzy-rclpy ros-jazzy-rmw-fastrtps-cpp)");
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "CI is set, so the /clock check must run: {why}"
-    );
-    eprintln!("SKIPPED the /clock check (not CI): {why}");
-    None
-}
 
 fn read<T: bevheight::msgs::RosMessage>(bag: &Path, topic: &str) -> Vec<(u64, T)> {
     BagReader::open(bag)
@@ -113,31 +97,135 @@ fn assert_same_detections(wire: &Detection3DArray, offline: &Detection3DArray) {
     }
 }
 
+/// `bevheight replay` of `input` into `out` with the shipped model; its `/detections`.
+fn offline_replay(input: &Path, out: &Path, min_score: &str) -> Vec<(u64, Detection3DArray)> {
+    let run = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .arg("replay")
+        .arg(input)
+        .arg("-o")
+        .arg(out)
+        .args([
+            "--model",
+            PRESET,
+            "--weights",
+            WEIGHTS,
+            "--min-score",
+            min_score,
+        ])
+        .output()
+        .expect("run bevheight replay");
+    assert!(
+        run.status.success(),
+        "replay: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    read(out, "/detections")
+}
+
+/// Frame `id`'s DAIR calibration as a bevheight YAML file with the image's size (DAIR's
+/// intrinsic JSON has none; `convert` takes it from the image, as a camera_info would carry it).
+fn calibration_yaml(root: &Path, id: &str, image: &Path, dir: &Path) -> std::path::PathBuf {
+    let (intrinsic, _) = bevheight::calib::formats::dair::frame_calib_paths(root, id);
+    let calib = bevheight::calib::load_complete(&intrinsic).unwrap();
+    let (width, height) = image::image_dimensions(image).unwrap();
+    let k: Vec<f64> = calib.intrinsics.k.transpose().iter().copied().collect();
+    let m = calib.extrinsics.camera_to_road_matrix();
+    let m: Vec<f64> = m.transpose().iter().copied().collect();
+    let d = &calib.intrinsics.distortion;
+    let text = format!(
+        "image_width: {width}\nimage_height: {height}\ncamera_matrix: {k:?}\n\
+         distortion_model: {}\ndistortion_coefficients: {:?}\ncamera_to_road:\n  matrix: {m:?}\n",
+        d.model.ros_name(),
+        d.coefficients
+    );
+    let path = dir.join(format!("{id}.yaml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `detect`'s boxes of frame `id` against the replay's, box by box in order.
+fn assert_detect_matches(id: &str, detected: &Detections, reference: &Detection3DArray) {
+    assert_eq!(
+        detected.boxes.len(),
+        reference.detections.len(),
+        "frame {id}: detect and replay box counts"
+    );
+    for (b, r) in detected.boxes.iter().zip(&reference.detections) {
+        let close = |a: f64, w: f64, what: &str| {
+            assert!(
+                (a - w).abs() <= 1e-5,
+                "frame {id} {what}: detect {a} vs replay {w}"
+            );
+        };
+        let (c, size) = (&r.bbox.center.position, &r.bbox.size);
+        close(b.centre[0], c.x, "x");
+        close(b.centre[1], c.y, "y");
+        close(b.centre[2], c.z, "z");
+        close(b.size[0], size.x, "length");
+        close(b.size[1], size.y, "width");
+        close(b.size[2], size.z, "height");
+        close(
+            (b.yaw / 2.0).sin(),
+            r.bbox.center.orientation.z,
+            "yaw quaternion z",
+        );
+        assert_eq!(b.class, r.results[0].hypothesis.class_id, "frame {id}");
+        close(f64::from(b.score), r.results[0].hypothesis.score, "score");
+    }
+}
+
 #[test]
-fn realtime_replay_records_what_the_running_node_detects() {
+fn one_bag_gives_the_same_boxes_through_the_node_replay_and_detect() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("dair");
     synth_fixture(&root, FRAMES, 640, 360);
     let input = convert_fixture(&root, &dir.path().join("in"), StorageFormat::Mcap);
 
-    // The reference: the offline replay with the same model.
-    let detector = Detector::load(PRESET, Some(Path::new(WEIGHTS)), &Default::default()).unwrap();
+    // The reference: `bevheight replay` with the same model and threshold.
     let offline_bag = dir.path().join("offline");
-    replay(
-        &input,
-        &offline_bag,
-        &detector,
-        "shipped synth model",
-        &ReplayOptions::default(),
-        |_| {},
-    )
-    .unwrap();
-    let offline: Vec<(u64, Detection3DArray)> = read(&offline_bag, "/detections");
+    let offline = offline_replay(&input, &offline_bag, THRESHOLD);
     assert_eq!(offline.len(), FRAMES);
     assert!(
         offline.iter().any(|(_, a)| !a.detections.is_empty()),
         "the shipped model finds nothing in the fixture: the comparison would be empty"
     );
+    let everything = offline_replay(&input, &dir.path().join("all"), "0");
+    let count = |v: &[(u64, Detection3DArray)]| v.iter().map(|(_, a)| a.detections.len()).sum();
+    let (kept, all): (usize, usize) = (count(&offline), count(&everything));
+    assert!(
+        kept < all,
+        "the threshold drops boxes ({kept} of {all} kept)"
+    );
+
+    // `bevheight detect` on each frame's image and calibration files.
+    let ids = dair::frame_ids(&root, None, None).unwrap();
+    assert_eq!(ids.len(), FRAMES);
+    for (id, (_, reference)) in ids.iter().zip(&offline) {
+        let image = root.join("image").join(format!("{id}.jpg"));
+        let calib = calibration_yaml(&root, id, &image, dir.path());
+        let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+            .arg("detect")
+            .arg(&image)
+            .arg("--calib")
+            .arg(&calib)
+            .args([
+                "--model",
+                PRESET,
+                "--weights",
+                WEIGHTS,
+                "--min-score",
+                THRESHOLD,
+            ])
+            .output()
+            .expect("run bevheight detect");
+        assert!(
+            out.status.success(),
+            "detect {id}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let detected: Detections = serde_json::from_slice(&out.stdout).expect("detect JSON");
+        assert_detect_matches(id, &detected, reference);
+    }
 
     let _turn = crate::ros_node::ONE_AT_A_TIME
         .lock()
@@ -148,7 +236,7 @@ fn realtime_replay_records_what_the_running_node_detects() {
         &params,
         format!(
             "/**:\n  ros__parameters:\n    model:\n      preset: {PRESET}\n      weights: {WEIGHTS}\n    \
-             cameras: [camera]\n    road_frame: road\n    score_threshold: 0.0\n    \
+             cameras: [camera]\n    road_frame: road\n    score_threshold: {THRESHOLD}\n    \
              diagnostics_period_s: 0.5\n"
         ),
     )
@@ -162,8 +250,8 @@ fn realtime_replay_records_what_the_running_node_detects() {
         .spawn()
         .expect("spawn bevheight node");
 
-    let probe = rclpy().map(|py| {
-        let mut child = Command::new(py)
+    let probe = {
+        let mut child = Command::new(crate::py::rclpy())
             .args(["-c", CLOCK_PROBE, "120"])
             .env("ROS_DOMAIN_ID", domain)
             .env("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -176,7 +264,7 @@ fn realtime_replay_records_what_the_running_node_detects() {
         let ready = lines.next().and_then(Result::ok);
         assert_eq!(ready.as_deref(), Some("READY"), "clock probe did not start");
         (child, lines)
-    });
+    };
 
     let out = dir.path().join("realtime");
     let played = Command::new(env!("CARGO_BIN_EXE_bevheight"))
@@ -273,36 +361,35 @@ fn realtime_replay_records_what_the_running_node_detects() {
     let metadata = std::fs::read_to_string(out.join("metadata.yaml")).unwrap();
     assert!(metadata.contains("/camera/detections"));
 
-    if let Some((mut child, mut lines)) = probe {
-        drop(child.stdin.take());
-        let line = lines.next().and_then(Result::ok).unwrap_or_default();
-        let _ = child.wait_timeout_or_kill(Duration::from_secs(10));
-        let clock: serde_json::Value = serde_json::from_str(&line)
-            .unwrap_or_else(|e| panic!("clock probe printed {line:?}: {e}"));
-        let first_stamp = stamp_ns(&offline[0].1);
-        let last_stamp = stamp_ns(&offline[FRAMES - 1].1);
-        let n = clock["n"].as_u64().unwrap();
-        // 40 Hz over ≥ 3 s of playback and drain.
-        assert!(n >= 40, "rclpy got {n} /clock messages");
-        assert_eq!(clock["sorted"], true, "/clock went backwards");
-        let (first, last) = (
-            clock["first"].as_i64().unwrap(),
-            clock["last"].as_i64().unwrap(),
-        );
-        assert!(
-            first >= first_stamp,
-            "/clock began at {first}, before the bag ({first_stamp})"
-        );
-        assert!(
-            last > last_stamp,
-            "/clock ended at {last}, before the last image ({last_stamp})"
-        );
-        assert!(
-            last < last_stamp + 2_000_000_000,
-            "/clock ran {} ns past the bag at rate 0.05",
-            last - last_stamp
-        );
-    }
+    let (mut child, mut lines) = probe;
+    drop(child.stdin.take());
+    let line = lines.next().and_then(Result::ok).unwrap_or_default();
+    let _ = child.wait_timeout_or_kill(Duration::from_secs(10));
+    let clock: serde_json::Value =
+        serde_json::from_str(&line).unwrap_or_else(|e| panic!("clock probe printed {line:?}: {e}"));
+    let first_stamp = stamp_ns(&offline[0].1);
+    let last_stamp = stamp_ns(&offline[FRAMES - 1].1);
+    let n = clock["n"].as_u64().unwrap();
+    // 40 Hz over ≥ 3 s of playback and drain.
+    assert!(n >= 40, "rclpy got {n} /clock messages");
+    assert_eq!(clock["sorted"], true, "/clock went backwards");
+    let (first, last) = (
+        clock["first"].as_i64().unwrap(),
+        clock["last"].as_i64().unwrap(),
+    );
+    assert!(
+        first >= first_stamp,
+        "/clock began at {first}, before the bag ({first_stamp})"
+    );
+    assert!(
+        last > last_stamp,
+        "/clock ended at {last}, before the last image ({last_stamp})"
+    );
+    assert!(
+        last < last_stamp + 2_000_000_000,
+        "/clock ran {} ns past the bag at rate 0.05",
+        last - last_stamp
+    );
 }
 
 /// `wait` with a deadline for the probe, which exits on its own after its window.

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::Command;
 
 use bevheight::cli::demo::{EMBEDDED_PRESET, EMBEDDED_WEIGHTS};
-use bevheight::detector::{Box3d, Detector, DetectorError, TestView};
+use bevheight::detector::{Box3d, DetectionSettings, Detector, DetectorError, TestView};
 use bevheight::eval::model::{FolderFrame, read_frame};
 use bevheight::frame::Frame;
 use bevheight::geometry::mirror::{mirror_calibration, mirror_image};
@@ -24,6 +24,11 @@ fn scenes(dir: &Path) -> Vec<FolderFrame> {
 
 fn embedded() -> Detector {
     Detector::load_static(EMBEDDED_PRESET, EMBEDDED_WEIGHTS, &Device::default()).unwrap()
+}
+
+/// Settings with these test views and every box the decoder keeps.
+fn views(test_views: Vec<TestView>) -> DetectionSettings {
+    DetectionSettings::new(0.0, test_views)
 }
 
 fn cars(boxes: &[Box3d]) -> Vec<&Box3d> {
@@ -96,7 +101,9 @@ fn an_identity_view_averages_to_the_plain_detection() {
     let mut detector = embedded();
     let geometry = detector.geometry(&scene.calibration, 1).unwrap();
     let plain = detector.detect(&scene.frame, &geometry).unwrap().boxes;
-    detector.set_test_views(vec![TestView::default()]).unwrap();
+    detector
+        .set_settings(views(vec![TestView::default()]))
+        .unwrap();
     let twice = detector.detect(&scene.frame, &geometry).unwrap().boxes;
     assert_eq!(plain.len(), twice.len());
     for (a, b) in plain.iter().zip(&twice) {
@@ -109,7 +116,7 @@ fn an_identity_view_averages_to_the_plain_detection() {
         );
     }
     // The flip changes the boxes, and keeps most cars where they were.
-    detector.set_flip_test(true).unwrap();
+    detector.set_settings(views(vec![TestView::FLIP])).unwrap();
     let flipped = detector.detect(&scene.frame, &geometry).unwrap().boxes;
     assert_ne!(plain, flipped);
     let want = cars(&plain);
@@ -124,7 +131,7 @@ fn a_shifted_view_moves_the_crop_and_keeps_the_cars() {
     let geometry = detector.geometry(&scene.calibration, 1).unwrap();
     let plain = detector.detect(&scene.frame, &geometry).unwrap().boxes;
     detector
-        .set_test_views(vec!["shift=0,-8".parse().unwrap()])
+        .set_settings(views(vec!["shift=0,-8".parse().unwrap()]))
         .unwrap();
     let shifted = detector.detect(&scene.frame, &geometry).unwrap().boxes;
     assert_ne!(plain, shifted);
@@ -140,7 +147,9 @@ fn the_flip_refuses_a_grid_off_centre_and_names_it() {
     let device = Device::default();
     let model = BevHeight::new(&config, &device);
     let mut detector = Detector::new(config, model, device);
-    let err = detector.set_flip_test(true).unwrap_err();
+    let err = detector
+        .set_settings(views(vec![TestView::FLIP]))
+        .unwrap_err();
     assert!(matches!(err, DetectorError::FlipNeedsSymmetricGrid { .. }));
     let text = err.to_string();
     assert!(
@@ -149,8 +158,41 @@ fn the_flip_refuses_a_grid_off_centre_and_names_it() {
     );
     assert!(detector.test_views().is_empty());
     detector
-        .set_test_views(vec!["shift=4,0".parse().unwrap()])
+        .set_settings(views(vec!["shift=4,0".parse().unwrap()]))
         .expect("a shift needs no symmetric grid");
+}
+
+#[test]
+fn the_score_threshold_applies_inside_the_detector() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes(dir.path()).remove(0);
+    let mut detector = embedded();
+    let geometry = detector.geometry(&scene.calibration, 1).unwrap();
+    let plain = detector.detect(&scene.frame, &geometry).unwrap().boxes;
+    let threshold = 0.3;
+    let want: Vec<Box3d> = plain
+        .iter()
+        .filter(|b| b.score >= threshold)
+        .cloned()
+        .collect();
+    assert!(
+        !want.is_empty() && want.len() < plain.len(),
+        "a threshold that keeps some boxes and drops others: {} of {}",
+        want.len(),
+        plain.len()
+    );
+    detector
+        .set_settings(DetectionSettings::new(threshold, Vec::new()))
+        .unwrap();
+    assert_eq!(
+        detector.detect(&scene.frame, &geometry).unwrap().boxes,
+        want
+    );
+    let err = detector
+        .set_settings(DetectionSettings::new(1.5, Vec::new()))
+        .unwrap_err();
+    assert!(err.to_string().contains("score_threshold 1.5"), "{err}");
+    assert_eq!(detector.settings().score_threshold, threshold);
 }
 
 #[test]
