@@ -19,3 +19,4 @@ pub mod replay;
 pub mod ros;
 pub mod train;
 pub mod viz;
+pub mod wire;

@@ -14,8 +14,8 @@ use std::process::{Command, ExitCode};
 use std::time::Instant;
 
 use crate::bag::{BagReader, BagWriter, ReadFilter, StorageFormat, WriterOptions};
-use crate::data::wire;
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage};
+use crate::wire;
 
 /// Payload bytes of one generated image message.
 pub const IMAGE_BYTES: usize = 192 * 1024;

@@ -5,4 +5,3 @@ pub mod convert;
 pub mod height_map;
 pub mod sidecar;
 pub mod synth;
-pub mod wire;

@@ -2,7 +2,7 @@
 //! bag directory (beside `metadata.yaml`; rosbag2 tools ignore files they do not list).
 //!
 //! The `/ground_truth` topic carries each object's geometry (`Detection3D`, see
-//! [`crate::data::wire`]); this file carries, per frame, what the evaluator needs beyond the
+//! [`crate::wire`]); this file carries, per frame, what the evaluator needs beyond the
 //! geometry and what no ROS message has a field for:
 //! - the frame id (`000123`), its image path in the dataset, and the stamp the bag uses for
 //!   the frame (image, camera_info and ground truth all carry it);

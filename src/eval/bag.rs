@@ -30,8 +30,8 @@ use super::kitti::{Class, evaluate};
 use super::report::Report;
 use crate::bag::BagReader;
 use crate::data::sidecar::{GroundTruthSidecar, RawCalib};
-use crate::data::wire::{WireBox, from_detection, time_to_ns};
 use crate::msgs::vision_msgs::Detection3DArray;
+use crate::wire::{WireBox, from_detection, time_to_ns};
 
 /// Default topic of the detections (what `bevheight replay` writes).
 pub const DETECTIONS_TOPIC: &str = "/detections";
@@ -45,7 +45,10 @@ pub fn read_boxes(bag: &Path, topic: &str) -> Result<BTreeMap<i64, Vec<WireBox>>
     let mut out = BTreeMap::new();
     for item in reader.read_topic::<Detection3DArray>(topic)? {
         let (_, msg) = item?;
-        let stamp_ns = time_to_ns(&msg.header.stamp);
+        let stamp_ns = time_to_ns(&msg.header.stamp).map_err(|e| EvalError::BagContent {
+            path: bag.to_path_buf(),
+            message: format!("{topic}: {e}"),
+        })?;
         let boxes = msg
             .detections
             .iter()

@@ -124,7 +124,7 @@ pub enum EvalError {
         stamp_ns: i64,
         /// What is wrong.
         #[source]
-        source: crate::data::wire::WireError,
+        source: crate::wire::WireError,
     },
     /// Writing the JSON failed.
     #[error("{path}: {source}")]

@@ -105,21 +105,9 @@ pub struct RawImage<'a> {
     pub data: &'a [u8],
 }
 
-/// A header stamp (`builtin_interfaces/Time`) in nanoseconds; `None` when `nanosec ≥ 10⁹`.
-pub fn stamp_ns(sec: i32, nanosec: u32) -> Option<i64> {
-    (nanosec < 1_000_000_000).then(|| i64::from(sec) * 1_000_000_000 + i64::from(nanosec))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn stamps_combine_seconds_and_nanoseconds() {
-        assert_eq!(stamp_ns(2, 5), Some(2_000_000_005));
-        assert_eq!(stamp_ns(-1, 0), Some(-1_000_000_000));
-        assert_eq!(stamp_ns(0, 1_000_000_000), None);
-    }
 
     #[test]
     fn size_check_names_both_sizes() {

@@ -29,7 +29,6 @@ use tracing::{info, warn};
 use crate::bag::{
     BagError, BagReader, BagWriter, ReadFilter, StorageFormat, TopicSpec, WriterOptions,
 };
-use crate::msgs::builtin_interfaces::Time;
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
 use crate::msgs::rosgraph_msgs::Clock;
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage, Image};
@@ -310,13 +309,6 @@ impl SimClock {
             Some(t0) => self.origin_ns + (t0.elapsed().as_secs_f64() * self.rate * 1e9) as i64,
             None => self.origin_ns,
         }
-    }
-}
-
-fn time_msg(ns: i64) -> Time {
-    Time {
-        sec: ns.div_euclid(1_000_000_000) as i32,
-        nanosec: ns.rem_euclid(1_000_000_000) as u32,
     }
 }
 
@@ -657,7 +649,7 @@ fn wait_then_play(
         std::thread::spawn(move || {
             while !stop.load(Ordering::SeqCst) {
                 let _ = p.publish(Clock {
-                    clock: time_msg(clock.now_ns()),
+                    clock: crate::wire::time_from_ns(clock.now_ns()),
                 });
                 std::thread::sleep(period);
             }
@@ -813,8 +805,6 @@ mod tests {
             .unwrap();
         let dt = clock.now_ns() - clock.origin_ns;
         assert!((1_000_000_000..1_100_000_000).contains(&dt), "{dt}");
-        let t = time_msg(-1);
-        assert_eq!((t.sec, t.nanosec), (-1, 999_999_999));
     }
 
     #[test]

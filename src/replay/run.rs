@@ -11,16 +11,16 @@ use crate::bag::{
     BagError, BagReader, BagWriter, ReadFilter, StorageFormat, TopicId, TopicSpec, WriterOptions,
 };
 use crate::calib::Calibration;
-use crate::data::wire::{self, WireBox};
 use crate::detector::{Detector, DetectorError};
-use crate::frame::{Frame, FrameError, RawImage};
+use crate::frame::Frame;
 use crate::geometry::perturb::perturb_view;
-use crate::live::{CameraInfoFields, Roi, StampedTransform, TfBuffer, intrinsics_from_camera_info};
+use crate::live::{TfBuffer, intrinsics_from_camera_info};
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage, Image};
 use crate::msgs::tf2_msgs::TFMessage;
 use crate::msgs::vision_msgs::Detection3DArray;
 use crate::msgs::visualization_msgs::MarkerArray;
 use crate::msgs::{MessageType, RosMessage};
+use crate::wire::{self, image::ImageMessageError};
 
 use super::perturb::PerturbSpec;
 use super::record::{ReplayFrame, ReplayRecord};
@@ -41,14 +41,12 @@ pub enum ReplayError {
         message: String,
     },
     /// An image did not decode.
-    #[error("image at {stamp_ns} ns on {topic}: {source}")]
+    #[error("{topic}: {source}")]
     Frame {
         /// The image topic.
         topic: String,
-        /// Its stamp.
-        stamp_ns: i64,
-        /// The decoder's error.
-        source: FrameError,
+        /// The stamp or decoder error.
+        source: ImageMessageError,
     },
     /// The detector failed (geometry or inference).
     #[error("detector at {stamp_ns} ns: {source}")]
@@ -171,23 +169,7 @@ fn copy_spec(t: &crate::bag::TopicInfo) -> TopicSpec {
 }
 
 fn intrinsics_of(info: &CameraInfo) -> Result<crate::calib::Intrinsics, String> {
-    let fields = CameraInfoFields {
-        width: info.width,
-        height: info.height,
-        distortion_model: &info.distortion_model,
-        d: &info.d,
-        k: info.k,
-        binning_x: info.binning_x,
-        binning_y: info.binning_y,
-        roi: Roi {
-            x_offset: info.roi.x_offset,
-            y_offset: info.roi.y_offset,
-            height: info.roi.height,
-            width: info.roi.width,
-            do_rectify: info.roi.do_rectify,
-        },
-    };
-    intrinsics_from_camera_info(&fields).map_err(|r| r.to_string())
+    intrinsics_from_camera_info(&wire::camera_info_fields(info)).map_err(|r| r.to_string())
 }
 
 /// Runs `detector` on every image of `input` and writes the detections to the new bag
@@ -250,22 +232,13 @@ pub fn replay(
         let topic = msg.topic.name.as_str();
         if msg.topic.type_name == type_name::<TFMessage>() {
             let is_static = topic == "/tf_static" || topic.ends_with("/tf_static");
-            for t in msg.decode::<TFMessage>()?.transforms {
-                let st = StampedTransform {
-                    parent: t.header.frame_id.clone(),
-                    child: t.child_frame_id.clone(),
-                    stamp_ns: wire::time_to_ns(&t.header.stamp),
-                    translation: [
-                        t.transform.translation.x,
-                        t.transform.translation.y,
-                        t.transform.translation.z,
-                    ],
-                    rotation: [
-                        t.transform.rotation.x,
-                        t.transform.rotation.y,
-                        t.transform.rotation.z,
-                        t.transform.rotation.w,
-                    ],
+            for t in wire::tf_transforms(&msg.decode::<TFMessage>()?) {
+                let st = match t {
+                    Ok(st) => st,
+                    Err(e) => {
+                        tracing::warn!("{topic}: transform ignored: {e}");
+                        continue;
+                    }
                 };
                 if let Err(e) = tf.set_transform(&st, is_static) {
                     tracing::warn!("{topic}: transform ignored: {e}");
@@ -323,29 +296,16 @@ pub fn replay(
         let detections = detector
             .detect(&frame, geometry)
             .map_err(|source| ReplayError::Detector { stamp_ns, source })?;
-        let boxes: Vec<WireBox> = detections
-            .boxes
-            .iter()
-            .enumerate()
-            .map(|(j, b)| WireBox {
-                id: format!("{index}/{j}"),
-                class: b.class.clone(),
-                score: f64::from(b.score),
-                centre: b.centre,
-                size: b.size,
-                yaw: b.yaw,
-            })
-            .collect();
         writer.write(
             det_topic,
             msg.log_time_ns,
-            &wire::to_array(&boxes, stamp_ns, &options.road_frame),
+            &wire::detections_msg(stamp_ns, &options.road_frame, &detections.boxes),
         )?;
         if let Some(t) = marker_topic {
             writer.write(
                 t,
                 msg.log_time_ns,
-                &wire::to_markers(&boxes, stamp_ns, &options.road_frame),
+                &wire::markers_msg(stamp_ns, &options.road_frame, &detections.boxes),
             )?;
         }
         frames.push(ReplayFrame {
@@ -354,7 +314,7 @@ pub fn replay(
             pitch_deg: p.pitch_deg,
             yaw_deg: p.yaw_deg,
             generation,
-            boxes: boxes.len(),
+            boxes: detections.boxes.len(),
             geometry_ms,
             detect_ms: detections.timings.total_ms,
         });
@@ -383,29 +343,15 @@ pub fn replay(
 
 /// Decodes an image message (`sensor_msgs/CompressedImage` or `Image`).
 fn decode_image(msg: &crate::bag::BagMessage) -> Result<Frame, ReplayError> {
-    let frame_err = |stamp_ns, source| ReplayError::Frame {
-        topic: msg.topic.name.clone(),
-        stamp_ns,
-        source,
-    };
-    if msg.topic.type_name == type_name::<CompressedImage>() {
-        let m = msg.decode::<CompressedImage>()?;
-        let stamp = wire::time_to_ns(&m.header.stamp);
-        Frame::from_compressed(stamp, m.header.frame_id, &m.format, &m.data)
-            .map_err(|e| frame_err(stamp, e))
+    let frame = if msg.topic.type_name == type_name::<CompressedImage>() {
+        wire::compressed_to_frame(&msg.decode::<CompressedImage>()?)
     } else {
-        let m = msg.decode::<Image>()?;
-        let stamp = wire::time_to_ns(&m.header.stamp);
-        let raw = RawImage {
-            encoding: &m.encoding,
-            width: m.width,
-            height: m.height,
-            step: m.step,
-            is_bigendian: m.is_bigendian != 0,
-            data: &m.data,
-        };
-        Frame::from_raw(stamp, m.header.frame_id.clone(), &raw).map_err(|e| frame_err(stamp, e))
-    }
+        wire::image_to_frame(&msg.decode::<Image>()?)
+    };
+    frame.map_err(|source| ReplayError::Frame {
+        topic: msg.topic.name.clone(),
+        source,
+    })
 }
 
 fn type_name<T: RosMessage>() -> &'static str {

@@ -10,15 +10,15 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use tracing::{debug, info};
 
 use super::config::CameraConfig;
-use super::convert;
 use super::info_history::InfoHistory;
-use crate::frame::{Frame, stamp_ns};
+use crate::frame::Frame;
 use crate::geometry::Geometry;
 use crate::live::{
     CalibrationStore, DiagnosticReport, Diagnostics, LatestSlot, Rejection, TfBuffer, Update,
 };
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage, Image};
 use crate::msgs::std_msgs::Header;
+use crate::wire::{self, image::ImageMessageError};
 
 /// How many `(stamp, generation)` pairs of recent outputs diagnostics reports.
 pub const RECENT_OUTPUTS: usize = 64;
@@ -72,10 +72,17 @@ impl Pending {
     /// Decodes it into a frame; defects are refused with their cause.
     pub fn decode(&self) -> Result<Frame, Rejection> {
         match self {
-            Self::Raw(m) => convert::image_to_frame(m),
-            Self::Compressed(m) => convert::compressed_to_frame(m),
+            Self::Raw(m) => wire::image_to_frame(m).map_err(|e| rejection("image", &e)),
+            Self::Compressed(m) => {
+                wire::compressed_to_frame(m).map_err(|e| rejection("image/compressed", &e))
+            }
         }
     }
+}
+
+/// An image message's defect as a refusal counted under its cause.
+fn rejection(topic: &str, e: &ImageMessageError) -> Rejection {
+    Rejection::new(e.cause(), format!("{topic}: {e}"))
 }
 
 /// Runtime state of one camera.
@@ -174,9 +181,9 @@ impl Camera {
     /// `camera_info` callback: kept by stamp; into the store now unless its stamps follow the
     /// images' (then [`Self::calibration_for`] applies the one of each frame's stamp).
     pub fn on_camera_info(&self, msg: &CameraInfo) {
-        let follows = match stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec) {
-            Some(stamp) => lock(&self.infos).on_info(stamp, msg.clone()),
-            None => false,
+        let follows = match wire::time_to_ns(&msg.header.stamp) {
+            Ok(stamp) => lock(&self.infos).on_info(stamp, msg.clone()),
+            Err(_) => false,
         };
         if !follows {
             self.apply_camera_info(msg);
@@ -185,10 +192,7 @@ impl Camera {
     }
 
     fn apply_camera_info(&self, msg: &CameraInfo) {
-        match self
-            .store
-            .set_camera_info(&convert::camera_info_fields(msg))
-        {
+        match self.store.set_camera_info(&wire::camera_info_fields(msg)) {
             Ok(Update::Applied { generation }) => {
                 info!(
                     "{}: camera_info → calibration generation {generation}",
@@ -283,7 +287,7 @@ impl Camera {
     ) {
         let now = now_ns();
         lock(&self.diagnostics).record_input(now);
-        let Some(stamp) = stamp_ns(header.stamp.sec, header.stamp.nanosec) else {
+        let Ok(stamp) = wire::time_to_ns(&header.stamp) else {
             self.refuse(&Rejection::new(
                 "bad_stamp",
                 format!(

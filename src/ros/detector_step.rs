@@ -3,7 +3,7 @@
 use anyhow::Context as _;
 
 use super::config::NodeConfig;
-use super::step::{DetectStep, OutputBox, StepOutput};
+use super::step::{DetectStep, StepOutput};
 use crate::detector::Detector;
 use crate::frame::Frame;
 use crate::geometry::{Geometry, GeometryConfig};
@@ -72,17 +72,7 @@ impl DetectStep for DetectorStep {
             .map_err(|e| e.to_string())?;
         let t = d.timings;
         Ok(StepOutput {
-            boxes: d
-                .boxes
-                .into_iter()
-                .map(|b| OutputBox {
-                    class: b.class,
-                    score: b.score,
-                    centre: b.centre,
-                    size: b.size,
-                    yaw: b.yaw,
-                })
-                .collect(),
+            boxes: d.boxes,
             stages_ms: vec![
                 ("preprocess".into(), t.preprocess_ms),
                 ("network".into(), t.network_ms),

@@ -22,7 +22,6 @@
 pub mod args;
 pub mod camera;
 pub mod config;
-pub mod convert;
 pub mod detector_step;
 pub mod info_history;
 pub mod node;
@@ -30,7 +29,7 @@ pub mod params;
 pub mod step;
 
 pub use args::NodeArgs;
-pub use step::{DetectStep, OutputBox, StepOutput};
+pub use step::{DetectStep, StepOutput};
 
 use anyhow::{Context as _, anyhow};
 

@@ -25,7 +25,6 @@ use tracing::{error, info, warn};
 use super::args::remap;
 use super::camera::{Camera, Pending, Wake, lock, now_ns};
 use super::config::{CameraConfig, NodeConfig};
-use super::convert;
 use super::params::ParamMap;
 use super::step::DetectStep;
 use crate::live::pose_params::POSE_NAMES;
@@ -39,6 +38,7 @@ use crate::msgs::std_msgs::Float64;
 use crate::msgs::tf2_msgs::TFMessage;
 use crate::msgs::vision_msgs::{Detection3DArray, LabelInfo};
 use crate::msgs::visualization_msgs::MarkerArray;
+use crate::wire::{self, BadStamp};
 
 /// Where and as whom the node runs.
 #[derive(Debug, Clone, PartialEq)]
@@ -460,7 +460,7 @@ pub fn run(
         subs.push((image, compressed, info));
     }
     for p in &pubs {
-        if let Err(e) = p.label_info.publish(convert::label_info_msg(
+        if let Err(e) = p.label_info.publish(wire::label_info_msg(
             &config.road_frame,
             &classes,
             config.detection.score_threshold,
@@ -499,12 +499,14 @@ pub fn run(
                 let Ok((msg, _)) = r else { continue };
                 let mut buffer = lock(&tf);
                 lock(&diag).transforms += msg.transforms.len() as u64;
-                for t in convert::tf_transforms(&msg) {
-                    let res = t.and_then(|t| {
-                        buffer
-                            .set_transform(&t, is_static)
-                            .map_err(|e| Rejection::new(e.cause(), e.to_string()))
-                    });
+                for t in wire::tf_transforms(&msg) {
+                    let res = t
+                        .map_err(|e| Rejection::new(BadStamp::CAUSE, format!("tf: {e}")))
+                        .and_then(|t| {
+                            buffer
+                                .set_transform(&t, is_static)
+                                .map_err(|e| Rejection::new(e.cause(), e.to_string()))
+                        });
                     if let Err(r) = res {
                         warn!("tf: {}", r.reason);
                         lock(&diag).refuse(r.cause);
@@ -606,7 +608,7 @@ pub fn run(
                         reports.push((format!("{fqn}: {}", cam.config.label()), cam.report(now)));
                     }
                     reports.push((format!("{fqn}: tf and parameters"), lock(&tf_diag).report(now)));
-                    if let Err(e) = diag_pub.publish(convert::diagnostics_msg(now, &fqn, &reports)) {
+                    if let Err(e) = diag_pub.publish(wire::diagnostics_msg(now, &fqn, &reports)) {
                         warn!("diagnostics: {e:?}");
                     }
                 }
@@ -741,14 +743,14 @@ fn inference_loop(
             let boxes = out.boxes;
             if let Err(e) = pubs
                 .detections
-                .publish(convert::detections_msg(stamp, road_frame, &boxes))
+                .publish(wire::detections_msg(stamp, road_frame, &boxes))
             {
                 warn!("{}: detections: {e:?}", cam.config.label());
             }
             if pubs.markers.get_subscription_count(node) > 0
                 && let Err(e) = pubs
                     .markers
-                    .publish(convert::markers_msg(stamp, road_frame, &boxes))
+                    .publish(wire::markers_msg(stamp, road_frame, &boxes))
             {
                 warn!("{}: markers: {e:?}", cam.config.label());
             }

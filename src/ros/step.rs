@@ -2,29 +2,15 @@
 //! boxes and stage timings out. The node only sees [`DetectStep`], so its wiring (topics,
 //! backpressure, calibration, diagnostics) does not depend on how the network runs.
 
+use crate::detector::Box3d;
 use crate::frame::Frame;
 use crate::geometry::{Geometry, GeometryConfig};
-
-/// One 3D box in the road frame, as the node publishes it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OutputBox {
-    /// Class name.
-    pub class: String,
-    /// Score in [0, 1].
-    pub score: f32,
-    /// Geometric centre (x, y, z), metres, road frame.
-    pub centre: [f64; 3],
-    /// Length, width, height, metres.
-    pub size: [f64; 3],
-    /// Heading about +z, radians.
-    pub yaw: f64,
-}
 
 /// What one detection step gives.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepOutput {
-    /// The boxes.
-    pub boxes: Vec<OutputBox>,
+    /// The boxes, road frame, after the detection settings.
+    pub boxes: Vec<Box3d>,
     /// Per-stage wall times `(stage, ms)`, e.g. `("preprocess", 3.1)`.
     pub stages_ms: Vec<(String, f64)>,
 }

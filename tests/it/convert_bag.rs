@@ -10,7 +10,6 @@ use bevheight::bag::{BagReader, ReadFilter, StorageFormat, WriterOptions};
 use bevheight::cli::synth::SynthArgs;
 use bevheight::data::convert::{self, ConvertOptions, dair};
 use bevheight::data::sidecar::GroundTruthSidecar;
-use bevheight::data::wire::{self, WireBox};
 use bevheight::eval::bag::{evaluate_bags, read_boxes};
 use bevheight::eval::dair::{RoadBox, read_dair_labels};
 use bevheight::eval::kitti::{Metric, Overlap};
@@ -19,6 +18,7 @@ use bevheight::eval::{Class, Report, Sampling, evaluate_dair};
 use bevheight::msgs::sensor_msgs::{CameraInfo, CompressedImage};
 use bevheight::msgs::tf2_msgs::TFMessage;
 use bevheight::msgs::vision_msgs::Detection3DArray;
+use bevheight::wire::{self, WireBox};
 
 use crate::py;
 
@@ -107,7 +107,7 @@ fn converted_bag_holds_the_dataset_as_stored() {
             assert_eq!(frame.stamp_ns, stamp);
             let (log, img) = &images[i];
             assert_eq!(*log as i64, stamp);
-            assert_eq!(wire::time_to_ns(&img.header.stamp), stamp);
+            assert_eq!(wire::time_to_ns(&img.header.stamp), Ok(stamp));
             assert_eq!(img.format, "jpeg");
             let file = std::fs::read(root.join(&frame.image)).unwrap();
             assert_eq!(img.data, file, "frame {i}: image bytes as stored");

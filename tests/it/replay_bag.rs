@@ -8,12 +8,12 @@ use std::process::Command;
 
 use bevheight::bag::{BagReader, ReadFilter, StorageFormat};
 use bevheight::data::sidecar::GroundTruthSidecar;
-use bevheight::data::wire;
 use bevheight::detector::Detector;
 use bevheight::msgs::vision_msgs::Detection3DArray;
 use bevheight::msgs::visualization_msgs::MarkerArray;
 use bevheight::replay::PerturbSpec;
 use bevheight::replay::run::{ReplayOptions, replay};
+use bevheight::wire;
 
 use crate::convert_bag::{convert_fixture, synth_fixture};
 use crate::py;
@@ -74,7 +74,7 @@ fn replay_writes_deterministic_stamped_detections() {
     assert_eq!(dets.len(), 2);
     for ((log, msg, _), frame) in dets.iter().zip(&sidecar.frames) {
         assert_eq!(*log as i64, frame.stamp_ns);
-        assert_eq!(wire::time_to_ns(&msg.header.stamp), frame.stamp_ns);
+        assert_eq!(wire::time_to_ns(&msg.header.stamp), Ok(frame.stamp_ns));
         assert_eq!(msg.header.frame_id, "road");
         for d in &msg.detections {
             wire::from_detection(d).unwrap();
@@ -88,7 +88,11 @@ fn replay_writes_deterministic_stamped_detections() {
         .collect();
     assert_eq!(markers.len(), 2);
     for ((_, m), (_, d, _)) in markers.iter().zip(&dets) {
-        assert_eq!(m.markers.len(), d.detections.len() + 1);
+        assert_eq!(
+            m.markers.len(),
+            3 * d.detections.len() + 1,
+            "DELETEALL, then cube, arrow, label"
+        );
     }
 
     // Deterministic: the same bytes again.

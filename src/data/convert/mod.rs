@@ -30,12 +30,12 @@ use crate::data::sidecar::{
     BagTopics, CAMERA_FRAME, GroundTruthSidecar, ROAD_FRAME, RawCalib, SIDECAR_FORMAT,
     SidecarError, SidecarFrame, SidecarObject,
 };
-use crate::data::wire::{self, WireBox};
 use crate::eval::EvalError;
 use crate::msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector3};
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage};
 use crate::msgs::tf2_msgs::TFMessage;
 use crate::msgs::vision_msgs::Detection3DArray;
+use crate::wire::{self, WireBox};
 
 /// Everything that can go wrong converting a dataset.
 #[derive(Debug, thiserror::Error)]

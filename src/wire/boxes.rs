@@ -7,13 +7,14 @@
 //! - `bbox.size` = (length, width, height) — length along the heading;
 //! - one `results[0]`: `hypothesis.class_id` = class name, `hypothesis.score` = score, and
 //!   `pose.pose` = the same pose as `bbox.center` (zero covariance);
-//! - `id`: free text (the converters write `{frame id}/{object index}`).
+//! - `id`: free text (detections carry their index in the frame, the converters' ground truth
+//!   `{frame id}/{object index}`).
 //!
 //! Headers carry the image stamp and the road frame id.
 
-#![deny(missing_docs)]
-
-use crate::msgs::builtin_interfaces::{Duration, Time};
+use super::time::header;
+use crate::detector::Box3d;
+use crate::msgs::builtin_interfaces::Duration;
 use crate::msgs::geometry_msgs::{Point, Pose, PoseWithCovariance, Quaternion, Vector3};
 use crate::msgs::std_msgs::{ColorRGBA, Header};
 use crate::msgs::vision_msgs::{
@@ -73,29 +74,6 @@ pub enum WireError {
         /// Quaternion w.
         w: f64,
     },
-}
-
-/// A stamp in nanoseconds as `builtin_interfaces/Time` (floor division: negative stamps keep
-/// `0 ≤ nanosec < 10⁹`). Seconds beyond `i32` saturate.
-pub fn time_from_ns(stamp_ns: i64) -> Time {
-    let sec = stamp_ns.div_euclid(1_000_000_000);
-    Time {
-        sec: sec.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32,
-        nanosec: stamp_ns.rem_euclid(1_000_000_000) as u32,
-    }
-}
-
-/// `builtin_interfaces/Time` in nanoseconds (`nanosec` ≥ 10⁹ is taken as given).
-pub fn time_to_ns(t: &Time) -> i64 {
-    i64::from(t.sec) * 1_000_000_000 + i64::from(t.nanosec)
-}
-
-/// A header with `stamp_ns` and `frame_id`.
-pub fn header(stamp_ns: i64, frame_id: &str) -> Header {
-    Header {
-        stamp: time_from_ns(stamp_ns),
-        frame_id: frame_id.to_string(),
-    }
 }
 
 fn yaw_pose(centre: [f64; 3], yaw: f64) -> Pose {
@@ -197,45 +175,117 @@ pub fn from_detection(d: &Detection3D) -> Result<WireBox, WireError> {
     })
 }
 
-/// Cube markers for the boxes of one image (namespace `boxes`, ids 0.., a `DELETEALL`
-/// marker first so a viewer drops the previous frame's boxes), coloured by class.
+/// One detector box as it travels, with its `Detection3D.id`.
+pub fn wire_box(b: &Box3d, id: String) -> WireBox {
+    WireBox {
+        id,
+        class: b.class.clone(),
+        score: f64::from(b.score),
+        centre: b.centre,
+        size: b.size,
+        yaw: b.yaw,
+    }
+}
+
+/// The detector boxes of one image, ids = their index in the frame.
+fn wire_boxes(boxes: &[Box3d]) -> Vec<WireBox> {
+    boxes
+        .iter()
+        .enumerate()
+        .map(|(i, b)| wire_box(b, i.to_string()))
+        .collect()
+}
+
+/// The `detections` message of one image (the node's and `replay`'s output).
+pub fn detections_msg(stamp_ns: i64, frame_id: &str, boxes: &[Box3d]) -> Detection3DArray {
+    to_array(&wire_boxes(boxes), stamp_ns, frame_id)
+}
+
+/// The `markers` message of one image ([`to_markers`]).
+pub fn markers_msg(stamp_ns: i64, frame_id: &str, boxes: &[Box3d]) -> MarkerArray {
+    to_markers(&wire_boxes(boxes), stamp_ns, frame_id)
+}
+
+/// The marker colour of a class (vehicles, pedestrians, two-wheelers, the rest).
+fn class_colour(class: &str) -> ColorRGBA {
+    let (r, g, b) = match class.to_ascii_lowercase().as_str() {
+        "car" | "van" | "truck" | "bus" | "construction_vehicle" | "trailer" => (0.1, 0.6, 1.0),
+        "pedestrian" => (1.0, 0.3, 0.2),
+        "cyclist" | "bicycle" | "motorcycle" | "tricyclist" => (1.0, 0.8, 0.1),
+        _ => (0.6, 0.9, 0.4),
+    };
+    ColorRGBA { r, g, b, a: 0.8 }
+}
+
+/// Markers for the boxes of one image: a `DELETEALL` first (a viewer drops the previous
+/// frame's boxes), then per box a cube (`boxes`), a heading arrow (`heading`) and a label with
+/// class and score (`labels`), coloured by class.
 pub fn to_markers(boxes: &[WireBox], stamp_ns: i64, frame_id: &str) -> MarkerArray {
     let h = header(stamp_ns, frame_id);
     let mut markers = vec![Marker {
         header: h.clone(),
-        ns: "boxes".into(),
         action: Marker::DELETEALL,
         ..Default::default()
     }];
+    let lifetime = Duration::default();
     for (i, b) in boxes.iter().enumerate() {
-        let (r, g, bl) = match b.class.as_str() {
-            "car" | "van" | "truck" | "bus" | "construction_vehicle" | "trailer" => {
-                (1.0, 0.25, 0.25)
-            }
-            "pedestrian" => (1.0, 1.0, 0.0),
-            "bicycle" | "motorcycle" => (0.0, 1.0, 1.0),
-            _ => (0.6, 0.6, 0.6),
-        };
+        let id = i32::try_from(i).unwrap_or(i32::MAX / 3) * 3;
+        let colour = class_colour(&b.class);
+        let pose = yaw_pose(b.centre, b.yaw);
         markers.push(Marker {
             header: h.clone(),
             ns: "boxes".into(),
-            id: i32::try_from(i).unwrap_or(i32::MAX),
+            id,
             r#type: Marker::CUBE,
             action: Marker::ADD,
-            pose: yaw_pose(b.centre, b.yaw),
+            pose: pose.clone(),
             scale: Vector3 {
                 x: b.size[0],
                 y: b.size[1],
                 z: b.size[2],
             },
-            color: ColorRGBA {
-                r,
-                g,
-                b: bl,
-                a: 0.5,
+            color: ColorRGBA { a: 0.4, ..colour },
+            lifetime: lifetime.clone(),
+            ..Default::default()
+        });
+        markers.push(Marker {
+            header: h.clone(),
+            ns: "heading".into(),
+            id: id + 1,
+            r#type: Marker::ARROW,
+            action: Marker::ADD,
+            pose: pose.clone(),
+            scale: Vector3 {
+                x: b.size[0] * 0.5 + 0.5,
+                y: 0.2,
+                z: 0.2,
             },
-            lifetime: Duration::default(),
+            color: colour.clone(),
+            lifetime: lifetime.clone(),
+            ..Default::default()
+        });
+        let mut text_pose = pose;
+        text_pose.position.z += b.size[2] * 0.5 + 0.5;
+        markers.push(Marker {
+            header: h.clone(),
+            ns: "labels".into(),
+            id: id + 2,
+            r#type: Marker::TEXT_VIEW_FACING,
+            action: Marker::ADD,
+            pose: text_pose,
+            scale: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 0.8,
+            },
+            color: ColorRGBA {
+                r: 1.0,
+                g: 1.0,
+                b: 1.0,
+                a: 1.0,
+            },
             text: format!("{} {:.2}", b.class, b.score),
+            lifetime: lifetime.clone(),
             ..Default::default()
         });
     }
@@ -291,21 +341,35 @@ mod tests {
     }
 
     #[test]
-    fn stamps_split_into_seconds_and_nanoseconds() {
-        let t = time_from_ns(1_700_000_000_100_000_007);
-        assert_eq!((t.sec, t.nanosec), (1_700_000_000, 100_000_007));
-        assert_eq!(time_to_ns(&t), 1_700_000_000_100_000_007);
-        let t = time_from_ns(-1);
-        assert_eq!((t.sec, t.nanosec), (-1, 999_999_999));
-        assert_eq!(time_to_ns(&t), -1);
-    }
-
-    #[test]
-    fn markers_start_with_delete_all() {
+    fn markers_start_with_delete_all_then_cube_arrow_label_per_box() {
         let m = to_markers(&[sample()], 3, "road");
-        assert_eq!(m.markers.len(), 2);
+        assert_eq!(m.markers.len(), 4);
         assert_eq!(m.markers[0].action, Marker::DELETEALL);
         assert_eq!(m.markers[1].r#type, Marker::CUBE);
         assert_eq!(m.markers[1].scale.z, 1.5);
+        assert_eq!(m.markers[2].r#type, Marker::ARROW);
+        assert_eq!(m.markers[3].text, "car 0.88");
+    }
+
+    #[test]
+    fn detector_boxes_carry_geometric_centre_size_yaw_and_index() {
+        let b = Box3d {
+            class: "Car".into(),
+            score: 0.75,
+            centre: [20.0, -3.0, 0.8],
+            size: [4.5, 1.9, 1.6],
+            yaw: std::f64::consts::FRAC_PI_2,
+        };
+        let m = detections_msg(5_000_000_007, "road", std::slice::from_ref(&b));
+        assert_eq!((m.header.stamp.sec, m.header.stamp.nanosec), (5, 7));
+        let d = &m.detections[0];
+        assert_eq!(d.id, "0");
+        assert_eq!(d.bbox.center.position.x, 20.0);
+        assert_eq!(d.bbox.size.x, 4.5);
+        let back = from_detection(d).unwrap();
+        assert!((back.yaw - b.yaw).abs() < 1e-12);
+        assert_eq!(back.class, "Car");
+        assert!((back.score - 0.75).abs() < 1e-7);
+        assert_eq!(markers_msg(0, "road", &[b]).markers.len(), 4);
     }
 }
