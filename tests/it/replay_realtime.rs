@@ -97,6 +97,18 @@ fn assert_same_detections(wire: &Detection3DArray, offline: &Detection3DArray) {
     }
 }
 
+/// The shipped model and a score threshold, as `replay` and `detect` take them.
+fn model_args(min_score: &str) -> [&str; 6] {
+    [
+        "--model",
+        PRESET,
+        "--weights",
+        WEIGHTS,
+        "--min-score",
+        min_score,
+    ]
+}
+
 /// `bevheight replay` of `input` into `out` with the shipped model; its `/detections`.
 fn offline_replay(input: &Path, out: &Path, min_score: &str) -> Vec<(u64, Detection3DArray)> {
     let run = Command::new(env!("CARGO_BIN_EXE_bevheight"))
@@ -104,14 +116,7 @@ fn offline_replay(input: &Path, out: &Path, min_score: &str) -> Vec<(u64, Detect
         .arg(input)
         .arg("-o")
         .arg(out)
-        .args([
-            "--model",
-            PRESET,
-            "--weights",
-            WEIGHTS,
-            "--min-score",
-            min_score,
-        ])
+        .args(model_args(min_score))
         .output()
         .expect("run bevheight replay");
     assert!(
@@ -208,14 +213,7 @@ fn one_bag_gives_the_same_boxes_through_the_node_replay_and_detect() {
             .arg(&image)
             .arg("--calib")
             .arg(&calib)
-            .args([
-                "--model",
-                PRESET,
-                "--weights",
-                WEIGHTS,
-                "--min-score",
-                THRESHOLD,
-            ])
+            .args(model_args(THRESHOLD))
             .output()
             .expect("run bevheight detect");
         assert!(
