@@ -8,6 +8,7 @@ use clap::Subcommand;
 use anyhow::{Context, bail};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 
+use super::stats::percentiles;
 use crate::calib::{Calibration, CameraPose, Extrinsics, Intrinsics};
 use crate::detector::Backend;
 use crate::geometry::{
@@ -462,13 +463,6 @@ fn bench_sgemm(n: usize, iterations: usize) {
     println!(
         "bench sgemm: {n}x{n}x{n}, {threads} threads, best of {iterations}: {rate:.1} GFLOP/s"
     );
-}
-
-/// Median, 10th and 90th percentile of a set of durations in milliseconds.
-pub fn percentiles(mut ms: Vec<f64>) -> (f64, f64, f64) {
-    ms.sort_by(f64::total_cmp);
-    let at = |q: f64| ms[((ms.len() - 1) as f64 * q).round() as usize];
-    (at(0.5), at(0.1), at(0.9))
 }
 
 fn roadside_calibration() -> Calibration {

@@ -14,12 +14,12 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use super::bench::percentiles;
 use super::demo::{
     EMBEDDED_PRESET, EMBEDDED_TEST_VIEWS, EMBEDDED_WEIGHTS, embedded_test_views, write_heldout,
 };
+use super::stats::percentiles;
 use crate::detector::{Backend, DetectionSettings, Detector, TestView};
-use crate::eval::model::read_frame;
+use crate::replay::folder::{FolderFrame, read_frame};
 use crate::train::dataset::{Split, list_ids};
 
 /// Arguments of `bench detect`.
@@ -131,7 +131,7 @@ pub fn run(args: &DetectBenchArgs) -> anyhow::Result<ExitCode> {
 /// Times one case on every frame: its preparation once, then the detections.
 fn time_case(
     detector: &Detector,
-    frames: &[crate::eval::model::FolderFrame],
+    frames: &[FolderFrame],
     iterations: usize,
 ) -> anyhow::Result<CaseTimes> {
     let (mut prepare, mut runs) = (Vec::new(), Vec::new());

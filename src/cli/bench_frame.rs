@@ -13,8 +13,8 @@ use std::time::Instant;
 use image::codecs::jpeg::JpegEncoder;
 use image::{ExtendedColorType, RgbImage};
 
-use super::bench::percentiles;
 use super::demo::EMBEDDED_PRESET;
+use super::stats::percentiles;
 use crate::detector::preprocess::{normalise, resize_and_crop};
 use crate::frame::{Frame, RawImage};
 use crate::geometry::ImageTransform;

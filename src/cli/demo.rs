@@ -11,14 +11,15 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::data::labels::dair::read_dair_labels;
 use crate::data::synth::{self, SynthConfig, writer};
 use crate::detector::{Backend, Box3d, DetectionSettings, Detector, TestView};
-use crate::eval::dair::{DEFAULT_SCORE_THRESHOLD, dair_label_to_road_box, read_dair_labels};
+use crate::eval::dair::{DEFAULT_SCORE_THRESHOLD, dair_label_to_road_box, score_folder};
 use crate::eval::kitti::{Metric, Overlap};
-use crate::eval::model::{detect_folder, read_frame, score};
 use crate::eval::report::{ApKind, Sampling};
 use crate::eval::{Class, Report};
 use crate::replay::PerturbSpec;
+use crate::replay::folder::{detect_folder, read_frame};
 use crate::train::dataset::{Split, list_ids};
 
 /// The preset of the embedded model.
@@ -203,7 +204,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     )?);
     let predictions = detect_folder(&detector, &root, &ids, &PerturbSpec::None, |_| bar.inc(1))?;
     bar.finish_and_clear();
-    let report = score(&root, &predictions, &Class::DAIR, DEFAULT_SCORE_THRESHOLD)?;
+    let report = score_folder(&root, &predictions, &Class::DAIR, DEFAULT_SCORE_THRESHOLD)?;
     let ap_path = args.out.join("ap.json");
     std::fs::write(
         &ap_path,

@@ -5,13 +5,11 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::Context as _;
 use clap::{Args, Subcommand, ValueEnum};
 
+use super::eval_output::{OutputArgs, parse_classes, write_json};
 use crate::eval::dair::DEFAULT_SCORE_THRESHOLD;
-use crate::eval::{
-    Class, EvalError, Report, Sampling, evaluate_dair, evaluate_dirs, plot::write_pr_plots,
-};
+use crate::eval::{Report, Sampling, evaluate_dair, evaluate_dirs, plot::write_pr_plots};
 
 /// Arguments of `bevheight eval`.
 #[derive(Debug, Args)]
@@ -94,20 +92,6 @@ pub struct DairArgs {
     pub score_threshold: f64,
 }
 
-/// The output options shared by every `eval` subcommand.
-#[derive(Debug, Args)]
-pub struct OutputArgs {
-    /// Write the AP numbers as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Write precision–recall PNGs into this folder.
-    #[arg(long)]
-    pub plots: Option<PathBuf>,
-    /// Classes to evaluate, comma separated (Car, Pedestrian, Cyclist, Bus, Big_Vehicle).
-    #[arg(long, value_delimiter = ',', default_value = "Car,Pedestrian,Cyclist")]
-    pub classes: Vec<String>,
-}
-
 /// Arguments of `bevheight eval kitti`.
 #[derive(Debug, Args)]
 pub struct KittiArgs {
@@ -138,19 +122,6 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         EvalCommand::Bag(args) => run_bag(args),
         EvalCommand::Model(args) => super::eval_model::run(&args),
     }
-}
-
-/// Parses the class list.
-pub(crate) fn parse_classes(names: &[String]) -> Result<Vec<Class>, EvalError> {
-    let classes = names
-        .iter()
-        .filter(|n| !n.trim().is_empty())
-        .map(|n| Class::parse(n).ok_or_else(|| EvalError::UnknownClass(n.clone())))
-        .collect::<Result<Vec<_>, _>>()?;
-    if classes.is_empty() {
-        return Err(EvalError::NoClasses);
-    }
-    Ok(classes)
 }
 
 fn run_kitti(args: KittiArgs) -> anyhow::Result<ExitCode> {
@@ -313,17 +284,6 @@ fn run_bag_rope3d(args: &BagArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Writes `json` pretty-printed to `path`, errors naming the file.
-pub(crate) fn write_json(path: &std::path::Path, json: &serde_json::Value) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(json).map_err(|source| EvalError::Json {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
-    tracing::info!(file = %path.display(), "JSON written");
-    Ok(())
-}
-
 /// Prints the Rope3D table and writes the optional JSON and plots.
 fn output_rope3d(
     report: &crate::eval::rope3d::Rope3dReport,
@@ -376,17 +336,4 @@ fn output(
         tracing::info!(dir = %dir.display(), count = files.len(), "precision-recall plots written");
     }
     Ok(ExitCode::SUCCESS)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn class_list() {
-        let names = ["car".to_string(), " Cyclist".to_string()];
-        assert_eq!(parse_classes(&names).unwrap(), [Class::Car, Class::Cyclist]);
-        assert!(parse_classes(&["Truck".to_string()]).is_err());
-        assert!(parse_classes(&[String::new()]).is_err());
-    }
 }

@@ -9,13 +9,14 @@ use anyhow::Context as _;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::eval::{OutputArgs, parse_classes};
+use super::eval_output::{OutputArgs, parse_classes, write_json};
 use super::model_args::{ModelArgs, load_detector};
 use crate::eval::Report;
 use crate::eval::bag::side_by_side;
 use crate::eval::dair::DEFAULT_SCORE_THRESHOLD;
-use crate::eval::model::{detect_folder, score};
+use crate::eval::dair::score_folder;
 use crate::replay::PerturbSpec;
+use crate::replay::folder::detect_folder;
 use crate::train::dataset::{Split, list_ids};
 
 /// Arguments of `bevheight eval model`.
@@ -117,7 +118,7 @@ pub fn run(args: &ModelEvalArgs) -> anyhow::Result<ExitCode> {
             std::fs::write(path, text + "\n")
                 .with_context(|| format!("writing {}", path.display()))?;
         }
-        let report = score(&args.data, &predictions, &classes, args.score_threshold)?;
+        let report = score_folder(&args.data, &predictions, &classes, args.score_threshold)?;
         tracing::info!(run = %label, frames = ids.len(), "evaluated");
         results.push((label, report));
     }
@@ -137,7 +138,7 @@ pub fn run(args: &ModelEvalArgs) -> anyhow::Result<ExitCode> {
                 "label": label, "results": r.to_json(),
             })).collect::<Vec<_>>(),
         });
-        super::eval::write_json(path, &json)?;
+        write_json(path, &json)?;
     }
     if let Some(dir) = &args.output.plots {
         for (i, (_, report)) in results.iter().enumerate() {

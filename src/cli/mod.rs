@@ -16,12 +16,14 @@ pub mod demo;
 pub mod detect;
 pub mod eval;
 pub mod eval_model;
+pub mod eval_output;
 pub mod import;
 pub mod model_args;
 pub mod node;
 pub mod parity;
 pub mod preset;
 pub mod replay;
+pub mod stats;
 pub mod synth;
 pub mod train;
 

@@ -3,5 +3,6 @@
 
 pub mod convert;
 pub mod height_map;
+pub mod labels;
 pub mod sidecar;
 pub mod synth;

@@ -3,12 +3,10 @@
 //! The official decoder (spec §1.10, §4.4) emits `[x, y, z_bottom, w, l, h, yaw, vx, vy]`:
 //! the dims are in the **(w, l, h)** order of its training targets and z is the bottom. A
 //! [`Box3d`] holds the geometric centre and `(l, w, h)` with `l` along the heading, which is
-//! what `vision_msgs/BoundingBox3D` and every consumer want. [`Box3d::road_box`] gives the
-//! evaluator's bottom-centre [`RoadBox`].
+//! what `vision_msgs/BoundingBox3D` and every consumer want.
 
 use serde::{Deserialize, Serialize};
 
-use crate::eval::dair::RoadBox;
 use crate::model::Detection;
 
 /// One detected object in the road frame.
@@ -42,20 +40,6 @@ impl Box3d {
             yaw: b[6],
         }
     }
-
-    /// The evaluator's bottom-centre form.
-    pub fn road_box(&self) -> RoadBox {
-        let [l, w, h] = self.size;
-        RoadBox::from_geometric_centre(
-            &self.class,
-            self.centre,
-            l,
-            w,
-            h,
-            self.yaw,
-            f64::from(self.score),
-        )
-    }
 }
 
 #[cfg(test)]
@@ -75,7 +59,5 @@ mod tests {
         assert_eq!(b.class, "car");
         assert_eq!(b.size, [4.5, f64::from(1.8f32), f64::from(1.6f32)]);
         assert!((b.centre[2] - (-1.5 + 0.8)).abs() < 1e-6);
-        let r = b.road_box();
-        assert!((r.z - (-1.5)).abs() < 1e-6 && r.l == 4.5);
     }
 }

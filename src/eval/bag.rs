@@ -23,12 +23,13 @@ use std::path::Path;
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::dair::{DairCalib, DairLabel, RoadBox, ground_truth_to_kitti, prediction_to_kitti};
+use super::dair::{RoadBox, ground_truth_to_kitti, prediction_to_kitti};
 use super::error::{EvalError, Result};
 use super::frames::Frame;
 use super::kitti::{Class, evaluate};
 use super::report::Report;
 use crate::bag::BagReader;
+use crate::data::labels::dair::{DairCalib, DairLabel};
 use crate::data::sidecar::{GroundTruthSidecar, RawCalib};
 use crate::msgs::vision_msgs::Detection3DArray;
 use crate::wire::{WireBox, from_detection, time_to_ns};

@@ -34,34 +34,9 @@ pub enum EvalError {
         /// The ground-truth file that was looked for.
         gt: PathBuf,
     },
-    /// A label line has the wrong number of fields.
-    #[error("{path}:{line}: expected {expected} fields, found {found}")]
-    FieldCount {
-        /// The label file.
-        path: PathBuf,
-        /// 1-based line number.
-        line: usize,
-        /// What was expected, in words (e.g. "15 or 16").
-        expected: &'static str,
-        /// How many whitespace-separated fields the line has.
-        found: usize,
-    },
-    /// A field of a label line is not a valid (finite) number.
-    #[error(
-        "{path}:{line}: field `{field}` (column {column}): cannot parse {value:?} as a finite number"
-    )]
-    BadField {
-        /// The label file.
-        path: PathBuf,
-        /// 1-based line number.
-        line: usize,
-        /// KITTI name of the field (e.g. `rotation_y`).
-        field: &'static str,
-        /// 1-based column number.
-        column: usize,
-        /// The text found there.
-        value: String,
-    },
+    /// A label or calibration file could not be read.
+    #[error(transparent)]
+    Label(#[from] crate::data::labels::LabelError),
     /// A class name that the official evaluator does not know.
     #[error("unknown class {0:?} (expected Car, Pedestrian, Cyclist, Bus or Big_Vehicle)")]
     UnknownClass(String),

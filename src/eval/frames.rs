@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use super::error::{EvalError, Result};
-use super::label::{KittiObject, LabelKind, read_labels};
+use crate::data::labels::kitti::{KittiObject, LabelKind, read_labels};
 
 /// One image: its id (file stem), ground-truth objects and detections.
 #[derive(Debug, Clone, PartialEq)]

@@ -8,7 +8,7 @@
 //! frame with `(cx, cy) = (x, z)`, `(dx, dy) = (l, w)` and `angle = ry` is the KITTI footprint.
 //! Unlike the official float32 kernel, two identical boxes give IoU 1.
 
-use super::label::KittiObject;
+use crate::data::labels::kitti::KittiObject;
 
 /// A rotated rectangle in a plane.
 #[derive(Debug, Clone, Copy, PartialEq)]

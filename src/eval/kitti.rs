@@ -15,7 +15,7 @@
 
 use super::frames::Frame;
 use super::iou::{bev_iou, image_iou, image_overlap_over_first, iou_3d};
-use super::label::KittiObject;
+use crate::data::labels::kitti::KittiObject;
 
 /// Number of recall sample points of the official curves.
 pub const N_SAMPLE_PTS: usize = 41;

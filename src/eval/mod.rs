@@ -3,9 +3,8 @@
 //! and AOS, at the strict and loose min-overlap sets.
 //!
 //! - [`bag`]: detection bags against bags made by `bevheight convert`.
-//! - [`dair`]: DAIR-V2X-I labels and road-frame detections converted as the official scripts.
-//! - [`label`]: KITTI label / prediction text files.
-//! - [`model`]: a Detector run over a DAIR-V2X-I folder (clean or perturbed) and scored.
+//! - [`dair`]: DAIR-V2X-I labels and road-frame detections converted as the official scripts
+//!   (the label files themselves are read by [`crate::data::labels`]).
 //! - [`frames`]: pairs the prediction folder with the ground-truth folder.
 //! - [`iou`]: 2D, rotated BEV and 3D overlaps (exact polygon clipping, `f64`).
 //! - [`kitti`]: the official matching, statistics and precision curves.
@@ -31,17 +30,15 @@ pub mod error;
 pub mod frames;
 pub mod iou;
 pub mod kitti;
-pub mod label;
-pub mod model;
 pub mod plot;
 pub mod report;
 pub mod rope3d;
 
+pub use crate::data::labels::kitti::{KittiObject, LabelKind};
 pub use dair::{RoadBox, evaluate_dair};
 pub use error::{EvalError, Result};
 pub use frames::{Frame, load_frames};
 pub use kitti::{Class, Evaluation, Metric, Overlap, evaluate};
-pub use label::{KittiObject, LabelKind};
 pub use report::{Report, Sampling};
 
 /// Loads `gt_dir` / `pred_dir` and evaluates `classes` (the whole official `kitti_eval`).

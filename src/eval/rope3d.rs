@@ -51,8 +51,8 @@ use serde_json::{Map, Value, json};
 
 use super::frames::Frame;
 use super::kitti::{Class, DIFFICULTIES, Metric, Overlap, evaluate};
-use super::label::KittiObject;
 use super::report::{ApKind, Report, Sampling};
+use crate::data::labels::kitti::KittiObject;
 
 /// The two Rope3D classes, in table order.
 pub const CLASSES: [Class; 2] = [Class::Car, Class::BigVehicle];

@@ -59,12 +59,12 @@ impl LiftCamera {
 
     /// True when a non-identity BEV augmentation is set.
     pub fn has_bda(&self) -> bool {
-        !super::tables::is_identity(&self.bda)
+        !is_identity(&self.bda)
     }
 
     /// Applies the BEV augmentation (skipped when it is the identity).
     pub fn apply_bda(&self, p: Vector3<f64>) -> Vector3<f64> {
-        if super::tables::is_identity(&self.bda) {
+        if is_identity(&self.bda) {
             p
         } else {
             self.bda * p
@@ -116,4 +116,8 @@ pub fn lift_ray_height_inv(
         centre.y + ray.y * t,
         centre.z + ray.z * t,
     ))
+}
+/// True when `m` is exactly the identity (skips the BEV-augmentation multiply).
+fn is_identity(m: &Matrix3<f64>) -> bool {
+    *m == Matrix3::identity()
 }

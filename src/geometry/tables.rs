@@ -1,7 +1,5 @@
 //! Building lift tables from a lift camera, a frustum and a BEV grid.
 
-use nalgebra::Matrix3;
-
 use super::frustum::Frustum;
 use super::grid::BevGrid;
 use super::lift::{LiftCamera, lift_ray_height_inv};
@@ -509,11 +507,6 @@ pub fn build_table(
     }
     // The cells are placed: their memory, already paged in, takes the cell index.
     scatter.finish_into(shape, cells)
-}
-
-/// True when `m` is exactly the identity (skips the BEV-augmentation multiply).
-pub(crate) fn is_identity(m: &Matrix3<f64>) -> bool {
-    *m == Matrix3::identity()
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 //! as the machine allows, and writes the detections (`vision_msgs/Detection3DArray` on
 //! `/detections`, cube markers on `/markers`) with the original stamps to a new bag.
 //!
+//! - [`folder`]: the detector over a DAIR-V2X-I folder instead of a bag (`eval model`, `demo`).
 //! - [`perturb`]: the robustness protocol's per-frame roll/pitch perturbations.
 //! - [`record`]: `bevheight_replay.json`, what a replay did (written into the output bag).
 //! - [`run`]: the replay loop.
@@ -10,6 +11,7 @@
 
 #![deny(missing_docs)]
 
+pub mod folder;
 pub mod perturb;
 pub mod realtime;
 pub mod record;

@@ -37,7 +37,7 @@ use crate::msgs::tf2_msgs::TFMessage;
 use crate::msgs::vision_msgs::{Detection3DArray, LabelInfo};
 use crate::msgs::visualization_msgs::MarkerArray;
 use crate::msgs::{MessageType, RosMessage, cdr};
-use crate::ros::node::qos;
+use crate::ros::qos::qos;
 
 /// Everything that can stop a realtime replay.
 #[derive(Debug, thiserror::Error)]

@@ -26,6 +26,7 @@ pub mod detector_step;
 pub mod info_history;
 pub mod node;
 pub mod params;
+pub mod qos;
 pub mod step;
 
 pub use args::NodeArgs;

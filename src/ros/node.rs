@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, anyhow};
 use futures::StreamExt;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::qos::Durability;
 use ros2_client::{
     Context, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, QosProfile, Subscription,
 };
@@ -26,6 +26,7 @@ use super::args::remap;
 use super::camera::{Camera, Pending, Wake, lock, now_ns};
 use super::config::{CameraConfig, NodeConfig};
 use super::params::ParamMap;
+use super::qos::qos;
 use super::step::DetectStep;
 use crate::live::pose_params::POSE_NAMES;
 use crate::live::{
@@ -128,22 +129,6 @@ impl SharedInputs {
             message,
             values,
         }
-    }
-}
-
-/// A keep-last profile: reliable (writers wait up to 20 ms when full) or best effort.
-pub(crate) fn qos(reliable: bool, durability: Durability, depth: usize) -> QosProfile {
-    QosProfile {
-        reliability: if reliable {
-            Reliability::Reliable {
-                when_full: WhenFull::Wait(Duration::from_millis(20)),
-            }
-        } else {
-            Reliability::BestEffort
-        },
-        durability,
-        history: History::KeepLast { depth },
-        ..QosProfile::subscription_default()
     }
 }
 

@@ -24,7 +24,7 @@ use super::targets::{GtBox, TargetConfig, TaskTargets, build_targets};
 use crate::calib::Calibration;
 use crate::calib::formats::dair::{frame_calib_paths as calib_paths, load_pair};
 use crate::data::height_map::{HeightMap, height_map_path};
-use crate::eval::dair::{nuscenes_class_of_dair, read_dair_labels};
+use crate::data::labels::dair::{label_path, nuscenes_class_of_dair, read_dair_labels};
 use crate::geometry::Geometry;
 use crate::geometry::perturb::{AugmentationWarp, OfficialAugmentation, official_augmentation};
 use crate::model::{ModelConfig, PoolIndex};
@@ -163,7 +163,7 @@ pub fn list_ids(root: &Path, split: Split) -> Result<Vec<String>, TrainError> {
 /// [`TrainError::Data`] when the label file is missing or malformed.
 pub fn read_boxes(root: &Path, id: &str) -> Result<Vec<GtBox>, TrainError> {
     let labels = read_dair_labels(root, id).map_err(|e| TrainError::Data {
-        path: crate::eval::dair::label_path(root, id),
+        path: label_path(root, id),
         message: e.to_string(),
     })?;
     Ok(labels

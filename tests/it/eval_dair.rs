@@ -11,9 +11,10 @@ use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use bevheight::data::labels::dair::{DairCalib, DairLabel, read_dair_labels};
 use bevheight::eval::dair::{
-    DEFAULT_SCORE_THRESHOLD, DairCalib, DairLabel, RoadBox, dair_label_to_road_box,
-    ground_truth_to_kitti, prediction_to_kitti, projected_bbox, read_dair_labels,
+    DEFAULT_SCORE_THRESHOLD, RoadBox, dair_label_to_road_box, ground_truth_to_kitti,
+    prediction_to_kitti, projected_bbox,
 };
 use bevheight::eval::kitti::{Metric, Overlap};
 use bevheight::eval::report::ApKind;

@@ -12,9 +12,9 @@
 use std::path::Path;
 use std::process::Command;
 
+use bevheight::data::labels::kitti::KittiObject;
 use bevheight::eval::Frame;
 use bevheight::eval::kitti::Overlap;
-use bevheight::eval::label::KittiObject;
 use bevheight::eval::report::{ApKind, Sampling};
 use bevheight::eval::rope3d::{
     CLASSES, PlaneSource, Rope3dReport, evaluate_rope3d, rope_score, to_rope3d_frames,

@@ -7,10 +7,10 @@ use std::process::Command;
 
 use bevheight::cli::demo::{EMBEDDED_PRESET, EMBEDDED_WEIGHTS};
 use bevheight::detector::{Box3d, DetectionSettings, Detector, DetectorError, TestView};
-use bevheight::eval::model::{FolderFrame, read_frame};
 use bevheight::frame::Frame;
 use bevheight::geometry::mirror::{mirror_calibration, mirror_image};
 use bevheight::model::BevHeight;
+use bevheight::replay::folder::{FolderFrame, read_frame};
 use burn::tensor::Device;
 
 /// Three held-out synthetic scenes (seed 7) at the embedded model's resolution.

@@ -20,8 +20,8 @@ use nalgebra::Matrix3;
 use super::{ConvertError, DatasetFrame, GtObject, Result, sort_ids};
 use crate::calib::Calibration;
 use crate::calib::formats::dair::{frame_calib_paths, load_pair};
+use crate::data::labels::dair::{DairCalib, parse_dair_labels};
 use crate::data::sidecar::RawCalib;
-use crate::eval::dair::{DairCalib, parse_dair_labels};
 
 /// Which label folder to read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]

@@ -26,11 +26,11 @@ use std::path::{Path, PathBuf};
 
 use crate::bag::{BagError, BagWriter, StorageFormat, WriterOptions};
 use crate::calib::{CalibError, Calibration};
+use crate::data::labels::LabelError;
 use crate::data::sidecar::{
     BagTopics, CAMERA_FRAME, GroundTruthSidecar, ROAD_FRAME, RawCalib, SIDECAR_FORMAT,
     SidecarError, SidecarFrame, SidecarObject,
 };
-use crate::eval::EvalError;
 use crate::msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector3};
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage};
 use crate::msgs::tf2_msgs::TFMessage;
@@ -70,7 +70,7 @@ pub enum ConvertError {
     Calib(#[from] CalibError),
     /// A label file is invalid.
     #[error(transparent)]
-    Label(#[from] EvalError),
+    Label(#[from] LabelError),
     /// Writing the bag failed.
     #[error(transparent)]
     Bag(#[from] BagError),
@@ -166,10 +166,10 @@ pub struct ConvertSummary {
 }
 
 /// The nuScenes class the ground-truth topic names a dataset type by: the training class
-/// where the type has one ([`crate::eval::dair::nuscenes_class_of_dair`]), else the type in
+/// where the type has one ([`crate::data::labels::dair::nuscenes_class_of_dair`]), else the type in
 /// lower case.
 pub fn wire_class(type_name: &str) -> String {
-    crate::eval::dair::nuscenes_class_of_dair(type_name)
+    crate::data::labels::dair::nuscenes_class_of_dair(type_name)
         .map(str::to_string)
         .unwrap_or_else(|| type_name.to_lowercase())
 }

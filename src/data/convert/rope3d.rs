@@ -21,8 +21,8 @@ use nalgebra::Vector3;
 use super::{ConvertError, DatasetFrame, GtObject, Result, sort_ids};
 use crate::calib::Calibration;
 use crate::calib::formats::rope3d::{extrinsics_from_plane, parse_calib, parse_denorm};
+use crate::data::labels::kitti::{LabelKind, parse_labels};
 use crate::data::sidecar::RawCalib;
-use crate::eval::label::{LabelKind, parse_labels};
 
 fn layout(path: &Path, message: impl Into<String>) -> ConvertError {
     ConvertError::Layout {

@@ -20,6 +20,7 @@ pub mod deform;
 pub mod fmap;
 pub mod fold;
 pub mod sgemm;
+mod shared;
 pub mod winograd;
 
 use burn::tensor::activation::{relu, sigmoid};

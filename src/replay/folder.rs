@@ -1,7 +1,8 @@
-//! Scoring a [`Detector`] directly on a DAIR-V2X-I folder (a real one, or `bevheight synth`
+//! A [`Detector`] over a DAIR-V2X-I folder instead of a bag (a real one, or `bevheight synth`
 //! output): every frame of the chosen ids is read, optionally perturbed (the robustness
-//! protocol: image warped by `K·R·K⁻¹`, extrinsics rotated by the same `R`), detected, and
-//! the boxes are evaluated exactly as `eval dair` does with a prediction file.
+//! protocol: image warped by `K·R·K⁻¹`, extrinsics rotated by the same `R`) and detected; the
+//! boxes are scored by [`crate::eval::dair::score_folder`] exactly as `eval dair` scores a
+//! prediction file.
 //!
 //! This is the bag-free path used by `bevheight eval model` and `bevheight demo`; the bag path
 //! (`convert` → `replay` → `eval bag`) gives the same numbers through rosbag2 files.
@@ -9,14 +10,13 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::dair::{RoadBox, load_dair_frames};
-use super::{Class, Report, evaluate};
+use super::PerturbSpec;
 use crate::calib::Calibration;
 use crate::calib::formats::dair::{frame_calib_paths, load_pair};
 use crate::detector::{Box3d, Detector};
+use crate::eval::RoadBox;
 use crate::frame::Frame;
 use crate::geometry::perturb::perturb_view;
-use crate::replay::PerturbSpec;
 
 /// One frame of a DAIR-V2X-I folder, ready for the detector.
 #[derive(Debug, Clone)]
@@ -119,20 +119,4 @@ pub fn detect_folder(
         on_frame(id);
     }
     Ok(out)
-}
-
-/// Scores `predictions` against the folder's labels (the official DAIR conversion, score
-/// filter `threshold`).
-///
-/// # Errors
-/// Missing labels or calibration, or no classes.
-pub fn score(
-    root: &Path,
-    predictions: &BTreeMap<String, Vec<RoadBox>>,
-    classes: &[Class],
-    threshold: f64,
-) -> anyhow::Result<Report> {
-    anyhow::ensure!(!classes.is_empty(), "no classes to evaluate");
-    let frames = load_dair_frames(root, predictions, threshold, root)?;
-    Ok(Report::new(evaluate(&frames, classes)))
 }

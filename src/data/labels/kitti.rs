@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use super::error::{EvalError, Result};
+use super::error::{LabelError, Result};
 
 /// Names of the 16 KITTI columns, in file order (used in error messages).
 const FIELD_NAMES: [&str; 16] = [
@@ -109,7 +109,7 @@ pub fn parse_labels(text: &str, path: &Path, kind: LabelKind) -> Result<Vec<Kitt
             LabelKind::Prediction => (fields.len() == 16, "16 (with a score)"),
         };
         if !ok {
-            return Err(EvalError::FieldCount {
+            return Err(LabelError::FieldCount {
                 path: path.to_path_buf(),
                 line: line_no,
                 expected,
@@ -120,7 +120,7 @@ pub fn parse_labels(text: &str, path: &Path, kind: LabelKind) -> Result<Vec<Kitt
             let raw = fields[col];
             match raw.parse::<f64>() {
                 Ok(v) if v.is_finite() => Ok(v),
-                _ => Err(EvalError::BadField {
+                _ => Err(LabelError::BadField {
                     path: path.to_path_buf(),
                     line: line_no,
                     field: FIELD_NAMES[col],
@@ -151,7 +151,7 @@ pub fn parse_labels(text: &str, path: &Path, kind: LabelKind) -> Result<Vec<Kitt
 
 /// Reads and parses one label file (see [`parse_labels`]).
 pub fn read_labels(path: &Path, kind: LabelKind) -> Result<Vec<KittiObject>> {
-    let text = std::fs::read_to_string(path).map_err(|source| EvalError::Io {
+    let text = std::fs::read_to_string(path).map_err(|source| LabelError::Io {
         path: path.to_path_buf(),
         source,
     })?;
