@@ -2,11 +2,18 @@
 #   bevheight node --params-file config/bevheight.param.yaml
 # or   ros2 run … --ros-args --params-file config/bevheight.param.yaml
 # Every parameter is listed in `src/ros/config.rs`; only camera.pose.* may change at run time.
+#
+# The model below is the one embedded in the repository (trained here on synthetic scenes), so
+# this file runs on a fresh clone. For the official weights, import the checkpoint once:
+#   bevheight import bevheight_r50_864_1536.ckpt --model bevheight_r50_dair_102_128x128 \
+#       -o models/bevheight_r50_dair.bpk
+# then set `preset: bevheight_r50_dair_102_128x128` and `weights: models/bevheight_r50_dair.bpk`
+# (a package loads only into the preset it records, so change both).
 /**:
   ros__parameters:
     model:
-      preset: bevheight_r50_dair_102_128x128   # shipped name or a preset YAML path
-      weights: models/bevheight_r50_dair.bpk   # .bpk package, official .safetensors or .ckpt
+      preset: bevheight_synth_tiny_640           # shipped name or a preset YAML path
+      weights: models/bevheight_synth_tiny_640.bpk  # .bpk package, official .safetensors or .ckpt
       backend: flex                            # flex (CPU); wgpu / cuda when built with them
       test_views: []   # extra passes per frame, averaged: e.g. [flip, "shift=0,-8", "flip+shift=0,-8"] (one network pass each)
     road_frame: road              # boxes are published in this frame; TF lookups road ← camera

@@ -1,11 +1,13 @@
 # bevheight node, a 4-camera intersection sharing one loaded model. Each camera has its own
 # topics (`<cam>/image`, `<cam>/image/compressed`, `<cam>/camera_info`, `<cam>/detections`,
 # `<cam>/markers`, …), calibration, pose parameters (`<cam>.camera.pose.*`) and lift tables.
+# The embedded model runs on a fresh clone; for the official weights see bevheight.param.yaml
+# (`bevheight import CKPT --model bevheight_r50_dair_102_128x128 -o models/bevheight_r50_dair.bpk`).
 /**:
   ros__parameters:
     model:
-      preset: bevheight_r50_dair_102_128x128
-      weights: models/bevheight_r50_dair.bpk   # your site's weights
+      preset: bevheight_synth_tiny_640
+      weights: models/bevheight_synth_tiny_640.bpk   # your site's weights
     road_frame: road
     score_threshold: 0.3
     cameras: [north, east, south, west]

@@ -320,6 +320,9 @@ mod tests {
         let c = NodeConfig::from_params(&one).unwrap();
         assert_eq!(c.cameras.len(), 1);
         assert!(c.cameras[0].calibration_file.is_some());
+        // It runs on a fresh clone: its model is the embedded one.
+        let step = crate::ros::detector_step::load(&c).expect("the sample's model loads");
+        assert!(step.class_names().len() > 1);
         let four = crate::ros::params::load_params_file(
             std::path::Path::new(&format!("{dir}/bevheight_4cam.param.yaml")),
             "/intersection/bevheight",
