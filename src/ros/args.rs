@@ -19,6 +19,10 @@ pub struct NodeArgs {
     /// Node namespace (default `/`; `--ros-args -r __ns:=/NS` also works).
     #[arg(long)]
     pub namespace: Option<String>,
+    /// Print the JSON schema of the parameter file (every parameter, its type, default, range
+    /// and meaning) and exit; `config/bevheight.schema.json` is this output.
+    #[arg(long)]
+    pub print_param_schema: bool,
     /// `--ros-args …` and everything after it.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
     pub ros_args: Vec<String>,

@@ -1,4 +1,5 @@
-//! The node's configuration, read from its parameters.
+//! The node's configuration, read from its parameters (declared in
+//! [`super::param_spec::PARAMS`]; an unknown name is refused with the closest valid one).
 //!
 //! | parameter | default | meaning |
 //! |---|---|---|
@@ -118,6 +119,7 @@ impl NodeConfig {
             reason,
         };
         let names = p.strings_or("cameras", &[])?;
+        super::param_spec::check_known(p, &names)?;
         let names = if names.is_empty() {
             vec![String::new()]
         } else {

@@ -25,6 +25,7 @@ pub mod config;
 pub mod detector_step;
 pub mod info_history;
 pub mod node;
+pub mod param_spec;
 pub mod params;
 pub mod qos;
 pub mod step;

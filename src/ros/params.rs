@@ -5,7 +5,7 @@
 //! ```yaml
 //! /**:                     # or /<namespace>/<node>, or <node>
 //!   ros__parameters:
-//!     output_frame: road
+//!     road_frame: road
 //!     camera:
 //!       pose: {x: 0.0, y: 0.0, z: 6.0, roll: 0.0, pitch: 12.0, yaw: 0.0}
 //! ```
@@ -47,8 +47,18 @@ pub enum ParamsError {
         /// What is wrong.
         reason: String,
     },
+    /// A parameter the node does not know (misspelled, or for a camera not in `cameras`).
+    #[error(
+        "unknown parameter {name}: did you mean {closest}? (every parameter: config/bevheight.schema.json)"
+    )]
+    Unknown {
+        /// The name as given.
+        name: String,
+        /// The valid name closest to it.
+        closest: String,
+    },
     /// A `-p` override is not `name:=value`.
-    #[error("parameter override {arg:?} must be name:=value (e.g. -p output_frame:=road)")]
+    #[error("parameter override {arg:?} must be name:=value (e.g. -p road_frame:=road)")]
     Override {
         /// The argument as given.
         arg: String,

@@ -22,6 +22,7 @@ mod live_calibration;
 mod malformed_inputs;
 mod model_family;
 mod model_parity;
+mod param_schema;
 mod parity_plus;
 mod plus_torch;
 mod py;

@@ -40,7 +40,7 @@ pub fn interpreter() -> String {
 ///
 /// # Panics
 /// When it cannot, naming the interpreter, the modules and the fix.
-fn with_modules(modules: &'static str) -> String {
+pub fn with_modules(modules: &'static str) -> String {
     static CHECKED: Mutex<Option<HashMap<&'static str, Result<(), String>>>> = Mutex::new(None);
     let py = interpreter();
     let mut checked = CHECKED

@@ -344,11 +344,17 @@ fn tiny_params(fx: &Fixture, extra: &str) -> PathBuf {
     model_params(fx, TINY, extra)
 }
 
-/// Node parameters running `preset` with random weights.
+/// Node parameters running `preset` with random weights (with `cameras:` in `extra`, each
+/// camera's own `camera_frame` goes in `extra` too: a top-level one is refused then).
 fn model_params(fx: &Fixture, preset: &str, extra: &str) -> PathBuf {
+    let camera_frame = if extra.contains("cameras:") {
+        String::new()
+    } else {
+        format!("    camera_frame: {CAMERA_FRAME}\n")
+    };
     let text = format!(
         "/**:\n  ros__parameters:\n    model:\n      preset: {preset}\n      random_weights: true\n    \
-         road_frame: road\n    camera_frame: {CAMERA_FRAME}\n    diagnostics_period_s: 0.2\n{extra}"
+         road_frame: road\n{camera_frame}    diagnostics_period_s: 0.2\n{extra}"
     );
     let path = fx.path("params.yaml");
     std::fs::write(&path, text).expect("write params");
