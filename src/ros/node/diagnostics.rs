@@ -1,0 +1,140 @@
+//! Diagnostics: the refusal counters of the shared inputs (`/tf`, `/tf_static`, parameter
+//! sets), the QoS-mismatch check of reliable image readers, and the `/diagnostics` timer that
+//! also waits for SIGINT / SIGTERM.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::Context as _;
+use ros2_client::{Node, Publisher};
+use tracing::{info, warn};
+
+use crate::live::{DiagnosticReport, Level};
+use crate::msgs::diagnostic_msgs::DiagnosticArray;
+use crate::ros::camera::{Camera, lock, now_ns};
+use crate::wire;
+
+/// Refusal counters of the inputs the cameras share (`/tf`, `/tf_static`, parameter sets).
+#[derive(Debug, Default)]
+pub(super) struct SharedInputs {
+    refused: BTreeMap<&'static str, u64>,
+    last_refusal_ns: Option<i64>,
+    transforms: u64,
+}
+
+impl SharedInputs {
+    /// Counts received transforms.
+    pub(super) fn count_transforms(&mut self, n: usize) {
+        self.transforms += n as u64;
+    }
+
+    /// Counts a refused input under its cause.
+    pub(super) fn refuse(&mut self, cause: &'static str) {
+        *self.refused.entry(cause).or_default() += 1;
+        self.last_refusal_ns = Some(now_ns());
+    }
+
+    /// The status of the shared inputs: WARN for 5 s after a refusal.
+    pub(super) fn report(&self, now: i64) -> DiagnosticReport {
+        let mut values = vec![(
+            "transforms_received".to_owned(),
+            self.transforms.to_string(),
+        )];
+        values.extend(
+            self.refused
+                .iter()
+                .map(|(k, v)| (format!("malformed.{k}"), v.to_string())),
+        );
+        let recent = self
+            .last_refusal_ns
+            .is_some_and(|t| now - t < 5_000_000_000);
+        let (level, message) = if recent {
+            (
+                Level::Warn,
+                "refused transforms or parameters in the last 5 s".to_owned(),
+            )
+        } else {
+            (Level::Ok, "ok".to_owned())
+        };
+        DiagnosticReport {
+            level,
+            message,
+            values,
+        }
+    }
+}
+
+/// What the `/diagnostics` timer reports on.
+pub(super) struct DiagnosticsLoop {
+    /// The node's fully qualified name (status names and hardware id).
+    pub fqn: String,
+    /// Publishes `/diagnostics`.
+    pub publisher: Publisher<DiagnosticArray>,
+    /// The cameras, with their image topics `(raw, compressed)`.
+    pub cameras: Vec<(Arc<Camera>, (String, String))>,
+    /// The shared inputs' counters.
+    pub shared_inputs: Arc<Mutex<SharedInputs>>,
+    /// Reliable image readers (then publishers they cannot match are flagged).
+    pub image_reliable: bool,
+    /// The timer period.
+    pub period: Duration,
+}
+
+impl DiagnosticsLoop {
+    /// Publishes `/diagnostics` every period until SIGINT or SIGTERM.
+    ///
+    /// # Errors
+    /// When the SIGTERM handler cannot be installed.
+    pub(super) async fn run_until_signal(self, node: &Node) -> anyhow::Result<()> {
+        let fqn = &self.fqn;
+        let mut tick = tokio::time::interval(self.period);
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .context("SIGTERM handler")?;
+        loop {
+            tokio::select! {
+                _ = tick.tick() => self.publish(node),
+                _ = tokio::signal::ctrl_c() => { info!("{fqn}: SIGINT, shutting down"); break; }
+                _ = term.recv() => { info!("{fqn}: SIGTERM, shutting down"); break; }
+            }
+        }
+        Ok(())
+    }
+
+    /// One `/diagnostics` message: a status per camera, one for the shared inputs.
+    fn publish(&self, node: &Node) {
+        let now = now_ns();
+        let fqn = &self.fqn;
+        let mut reports = Vec::new();
+        for (cam, topics) in &self.cameras {
+            if self.image_reliable {
+                check_qos(node, cam, topics);
+            }
+            reports.push((format!("{fqn}: {}", cam.config.label()), cam.report(now)));
+        }
+        let shared = lock(&self.shared_inputs).report(now);
+        reports.push((format!("{fqn}: tf and parameters"), shared));
+        if let Err(e) = self
+            .publisher
+            .publish(wire::diagnostics_msg(now, fqn, &reports))
+        {
+            warn!("diagnostics: {e:?}");
+        }
+    }
+}
+
+/// Flags a reliable image reader that sees publishers it cannot match (best-effort ones).
+fn check_qos(node: &Node, cam: &Camera, (raw, compressed): &(String, String)) {
+    for topic in [raw, compressed] {
+        let discovered = node.publisher_count(topic);
+        let detail = (discovered > 0).then(|| {
+            format!(
+                "{discovered} publisher(s) on {topic}; this reader is RELIABLE and does not match \
+                 BEST_EFFORT publishers: set image_reliability: best_effort"
+            )
+        });
+        // Matched publishers deliver frames; only report while nothing arrives.
+        let receiving = lock(&cam.diagnostics).input_rate_hz(now_ns()) > 0.0;
+        lock(&cam.diagnostics).set_qos_mismatch(topic, detail.filter(|_| !receiving));
+    }
+}

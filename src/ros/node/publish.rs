@@ -1,0 +1,75 @@
+//! Publishing one frame's result: `detections`, `markers` (only while someone subscribes),
+//! the per-stage times and the pipeline latency; `label_info` once at start.
+
+use std::collections::BTreeMap;
+
+use ros2_client::{Node, Publisher};
+use tracing::warn;
+
+use crate::msgs::std_msgs::Float64;
+use crate::msgs::vision_msgs::{Detection3DArray, LabelInfo};
+use crate::msgs::visualization_msgs::MarkerArray;
+use crate::ros::camera::now_ns;
+use crate::ros::step::StepOutput;
+use crate::wire;
+
+/// One camera's publishers.
+pub(super) struct CameraOutputs {
+    /// The camera's label for logs.
+    pub label: String,
+    /// `detections`.
+    pub detections: Publisher<Detection3DArray>,
+    /// `markers`.
+    pub markers: Publisher<MarkerArray>,
+    /// `label_info` (transient local).
+    pub label_info: Publisher<LabelInfo>,
+    /// `debug/processing_time/<stage>_ms`.
+    pub stages: BTreeMap<String, Publisher<Float64>>,
+    /// `debug/pipeline_latency_ms`.
+    pub latency: Publisher<Float64>,
+}
+
+impl CameraOutputs {
+    /// Publishes `label_info`: the class list and the score threshold.
+    pub(super) fn publish_label_info(&self, road_frame: &str, classes: &[String], threshold: f32) {
+        let msg = wire::label_info_msg(road_frame, classes, threshold);
+        if let Err(e) = self.label_info.publish(msg) {
+            warn!("{}: label_info: {e:?}", self.label);
+        }
+    }
+
+    /// Publishes the result of the frame stamped `stamp`; returns the latency from the stamp to
+    /// the published detections, nanoseconds (also published, in milliseconds).
+    pub(super) fn publish(
+        &self,
+        node: &Node,
+        road_frame: &str,
+        stamp: i64,
+        out: &StepOutput,
+    ) -> i64 {
+        let boxes = &out.boxes;
+        if let Err(e) = self
+            .detections
+            .publish(wire::detections_msg(stamp, road_frame, boxes))
+        {
+            warn!("{}: detections: {e:?}", self.label);
+        }
+        if self.markers.get_subscription_count(node) > 0
+            && let Err(e) = self
+                .markers
+                .publish(wire::markers_msg(stamp, road_frame, boxes))
+        {
+            warn!("{}: markers: {e:?}", self.label);
+        }
+        for (stage, ms) in &out.stages_ms {
+            if let Some(p) = self.stages.get(stage) {
+                let _ = p.publish(Float64 { data: *ms });
+            }
+        }
+        let latency_ns = now_ns() - stamp;
+        let _ = self.latency.publish(Float64 {
+            data: latency_ns as f64 / 1e6,
+        });
+        latency_ns
+    }
+}
