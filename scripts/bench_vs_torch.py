@@ -131,7 +131,8 @@ def peak_rss_mb(cores, cmd, threads):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bin", default=os.environ.get("BEVHEIGHT_BIN", "target/debug/bevheight"))
+    target = os.environ.get("CARGO_TARGET_DIR", "target")
+    ap.add_argument("--bin", default=os.environ.get("BEVHEIGHT_BIN", f"{target}/debug/bevheight"))
     ap.add_argument("--iterations", type=int, default=5)
     ap.add_argument("--threads", default="1,2", help="thread counts, comma-separated")
     ap.add_argument("--preset", action="append", help="P[@HxW], repeatable")

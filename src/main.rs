@@ -3,6 +3,7 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
+    bevheight::cli::retain_freed_memory();
     bevheight::cli::init_tracing();
     let cli = bevheight::cli::Cli::parse();
     match bevheight::cli::run(cli) {

@@ -41,6 +41,21 @@ pub fn python_interpreter() -> String {
     "python3".to_string()
 }
 
+/// Keeps freed memory in the process instead of handing it back to the kernel after every
+/// forward pass (glibc: no `mmap` for large blocks, no heap trimming). The network's feature
+/// maps are megabytes each and are freed and allocated again every frame; returned to the
+/// kernel, every new buffer costs a page fault per 4 KiB on first touch. Measured with
+/// `bench model` on one core: golden small 155 → 123 ms, R50 448×768 1546 → 1382 ms; peak RSS
+/// unchanged (the working set recurs every frame anyway). Elsewhere a no-op.
+pub fn retain_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator tuning; called before any other thread runs.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
+
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
 #[command(
