@@ -676,7 +676,7 @@ impl PhasePlanes {
             }
         }
         let phase_len = channels * chan_len;
-        let mut data = vec![0.0f32; phase_len * sh * sw];
+        let mut data = super::fmap::zeroed(phase_len * sh * sw);
         let (pt, pl) = (geo.padding[0], geo.padding[1]);
         data[..phase_len * sh * sw]
             .par_chunks_mut(chan_len)

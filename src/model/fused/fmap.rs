@@ -2,6 +2,19 @@
 //! write between layers, without a burn tensor (and its per-op bookkeeping) in between.
 
 use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
+
+/// `n` zeros, filled by every thread for a large buffer: the allocator hands back reused
+/// (dirty) memory, so a feature map's zero fill is a real memory pass, and a serial one would
+/// cap the speed-up of two threads.
+pub fn zeroed(n: usize) -> Vec<f32> {
+    if n < 1 << 16 {
+        return vec![0.0; n];
+    }
+    let mut v = Vec::with_capacity(n);
+    v.par_extend(rayon::iter::repeat_n(0.0f32, n));
+    v
+}
 
 /// `[batch, channels, height, width]` in row-major (NCHW) order.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,7 +39,7 @@ impl Fmap {
             channels,
             height,
             width,
-            data: vec![0.0; batch * channels * height * width],
+            data: zeroed(batch * channels * height * width),
         }
     }
 

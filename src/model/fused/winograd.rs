@@ -92,7 +92,7 @@ impl WinogradWeights {
         let ci = self.in_channels;
         // V[ξ][ci][tile], built channel by channel in parallel, a tile row at a time on
         // contiguous vectors (the patch columns split into even and odd).
-        let mut v = vec![0.0f32; 16 * ci * tiles];
+        let mut v = super::fmap::zeroed(16 * ci * tiles);
         let v_ptr = super::shared::SharedMut::new(&mut v);
         (0..ci).into_par_iter().for_each(|c| {
             let src = &input[c * h * w..(c + 1) * h * w];
