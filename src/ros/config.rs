@@ -28,7 +28,9 @@
 
 use std::path::PathBuf;
 
-use super::params::{ParamMap, ParamRead, ParamsError};
+use serde::{Deserialize, Serialize};
+
+use super::params::{ParamMap, ParamsError};
 use crate::live::pose_params::POSE_NAMES;
 use crate::live::{ParamValue, Precedence};
 
@@ -101,29 +103,287 @@ pub struct NodeConfig {
     pub max_frame_age_s: Option<f64>,
     /// How long a frame waits for the `camera_info` and TF of its stamp, seconds.
     pub calibration_sync_timeout_s: f64,
-    /// True for a reliable image reader (matches only reliable publishers).
-    pub image_reliable: bool,
+    /// The image readers' reliability.
+    pub image_reliability: ImageReliability,
     /// The cameras.
     pub cameras: Vec<CameraConfig>,
 }
 
-fn opt_path(s: String) -> Option<PathBuf> {
-    (!s.trim().is_empty()).then(|| PathBuf::from(s))
+/// How the image readers match publishers (`image_reliability`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImageReliability {
+    /// Best effort: matches every publisher (the sensor-data default).
+    #[default]
+    BestEffort,
+    /// Reliable: matches only reliable publishers.
+    Reliable,
+}
+
+impl ImageReliability {
+    /// True for [`ImageReliability::Reliable`].
+    pub fn is_reliable(self) -> bool {
+        self == Self::Reliable
+    }
+
+    /// The parameter's value.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::BestEffort => "best_effort",
+            Self::Reliable => "reliable",
+        }
+    }
+}
+
+/// The parameter tree as serde reads it: every field has the default of
+/// [`super::param_spec::PARAMS`]; the camera keys are read by [`CameraParams`].
+#[derive(Debug, Deserialize)]
+#[serde(default)]
+struct Params {
+    model: ModelParams,
+    road_frame: String,
+    score_threshold: f64,
+    diagnostics_period_s: f64,
+    max_frame_age_s: f64,
+    calibration_sync_timeout_s: f64,
+    image_reliability: ImageReliability,
+    cameras: Vec<String>,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            model: ModelParams::default(),
+            road_frame: "road".into(),
+            score_threshold: 0.3,
+            diagnostics_period_s: 1.0,
+            max_frame_age_s: 0.0,
+            calibration_sync_timeout_s: 0.2,
+            image_reliability: ImageReliability::default(),
+            cameras: Vec::new(),
+        }
+    }
+}
+
+/// `model.*`.
+#[derive(Debug, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct ModelParams {
+    preset: String,
+    weights: String,
+    random_weights: bool,
+    #[serde(deserialize_with = "from_text")]
+    backend: crate::detector::Backend,
+    #[serde(deserialize_with = "from_texts")]
+    test_views: Vec<crate::detector::TestView>,
+}
+
+impl Default for ModelParams {
+    fn default() -> Self {
+        Self {
+            preset: DEFAULT_PRESET.into(),
+            weights: String::new(),
+            random_weights: false,
+            backend: crate::detector::Backend::Flex,
+            test_views: Vec::new(),
+        }
+    }
+}
+
+/// One camera's keys (`camera_frame`, `calibration.*`, `camera.pose.*`), at the top level for
+/// the single camera or under each name of `cameras`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default)]
+struct CameraParams {
+    camera_frame: String,
+    calibration: CalibrationParams,
+    camera: PoseParams,
+}
+
+/// `calibration.*`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct CalibrationParams {
+    file: String,
+    precedence: PrecedenceParams,
+}
+
+/// `calibration.precedence.*`: source names, first present wins.
+#[derive(Debug, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PrecedenceParams {
+    intrinsics: Vec<String>,
+    extrinsics: Vec<String>,
+}
+
+impl Default for PrecedenceParams {
+    fn default() -> Self {
+        let names = |v: &[crate::live::Source]| v.iter().map(|s| s.name().to_owned()).collect();
+        let d = Precedence::default();
+        Self {
+            intrinsics: names(&d.intrinsics),
+            extrinsics: names(&d.extrinsics),
+        }
+    }
+}
+
+/// `camera.pose.*`: all six or none.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PoseParams {
+    pose: PoseValues,
+}
+
+/// The six pose values (metres, degrees).
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PoseValues {
+    x: Option<f64>,
+    y: Option<f64>,
+    z: Option<f64>,
+    roll: Option<f64>,
+    pitch: Option<f64>,
+    yaw: Option<f64>,
+}
+
+impl PoseValues {
+    /// `(camera.pose.<name>, value)` for the values given, in [`POSE_NAMES`] order.
+    fn given(&self) -> Vec<(String, ParamValue)> {
+        let values = [self.x, self.y, self.z, self.roll, self.pitch, self.yaw];
+        POSE_NAMES
+            .iter()
+            .zip(values)
+            .filter_map(|(n, v)| v.map(|v| ((*n).to_owned(), ParamValue::Double(v))))
+            .collect()
+    }
+}
+
+/// A value parsed from its text form (`FromStr`), its error kept.
+fn from_text<'de, D, T>(d: D) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: std::str::FromStr,
+    T::Err: std::fmt::Display,
+{
+    let text = String::deserialize(d)?;
+    text.parse()
+        .map_err(|e| serde::de::Error::custom(format!("{text:?}: {e}")))
+}
+
+/// A list of values parsed from their text forms.
+fn from_texts<'de, D, T>(d: D) -> Result<Vec<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: std::str::FromStr,
+    T::Err: std::fmt::Display,
+{
+    Vec::<String>::deserialize(d)?
+        .iter()
+        .map(|t| t.parse().map_err(serde::de::Error::custom))
+        .collect()
+}
+
+/// The flat parameters as the nested tree of the parameter file (`a.b: v` → `a: {b: v}`).
+fn tree(p: &ParamMap) -> serde_yaml::Value {
+    use serde_yaml::{Mapping, Value};
+    fn value(v: &ParamValue) -> Option<Value> {
+        Some(match v {
+            ParamValue::NotSet => return None,
+            ParamValue::Bool(b) => Value::Bool(*b),
+            ParamValue::Integer(i) => Value::from(*i),
+            ParamValue::Double(d) => Value::from(*d),
+            ParamValue::String(s) => Value::String(s.clone()),
+            ParamValue::ByteArray(b) => b.iter().map(|x| Value::from(*x)).collect(),
+            ParamValue::BoolArray(b) => b.iter().map(|x| Value::Bool(*x)).collect(),
+            ParamValue::IntegerArray(i) => i.iter().map(|x| Value::from(*x)).collect(),
+            ParamValue::DoubleArray(d) => d.iter().map(|x| Value::from(*x)).collect(),
+            ParamValue::StringArray(s) => s.iter().map(|x| Value::String(x.clone())).collect(),
+        })
+    }
+    let mut root = Mapping::new();
+    for (name, v) in p {
+        let Some(v) = value(v) else { continue };
+        let mut parts: Vec<&str> = name.split('.').collect();
+        let last = parts.pop().unwrap_or_default();
+        let mut map = &mut root;
+        for part in parts {
+            let entry = map
+                .entry(Value::String(part.to_owned()))
+                .or_insert_with(|| Value::Mapping(Mapping::new()));
+            if !entry.is_mapping() {
+                *entry = Value::Mapping(Mapping::new());
+            }
+            map = entry
+                .as_mapping_mut()
+                .expect("invariant: made a mapping just above");
+        }
+        map.insert(Value::String(last.to_owned()), v);
+    }
+    Value::Mapping(root)
+}
+
+/// Deserialises `T` from `tree`, errors naming the parameter (`model.test_views[0]`).
+fn read<T: serde::de::DeserializeOwned>(
+    tree: serde_yaml::Value,
+    prefix: &str,
+) -> Result<T, ParamsError> {
+    serde_path_to_error::deserialize(tree).map_err(|e| {
+        let path = e.path().to_string();
+        let name = match (prefix.is_empty(), path.as_str()) {
+            (true, _) => path.clone(),
+            (false, ".") => prefix.to_owned(),
+            (false, _) => format!("{prefix}.{path}"),
+        };
+        ParamsError::Value {
+            name,
+            reason: e.into_inner().to_string(),
+        }
+    })
+}
+
+/// Checks every number against its declared range ([`super::param_spec::PARAMS`]).
+fn check_ranges(p: &ParamMap, cameras: &[String]) -> Result<(), ParamsError> {
+    for (name, v) in p {
+        let (Some((spec, _)), Some(x)) = (super::param_spec::lookup(name, cameras), v.as_f64())
+        else {
+            continue;
+        };
+        if let Some((lower, upper)) = spec.range
+            && !(x.is_finite() && (lower..=upper).contains(&x))
+        {
+            return Err(ParamsError::Value {
+                name: name.clone(),
+                reason: format!("{x} is not in [{lower}, {upper}]"),
+            });
+        }
+    }
+    Ok(())
 }
 
 impl NodeConfig {
-    /// Reads the configuration from the node's parameters.
+    /// Reads the configuration from the node's parameters: unknown names refused with the
+    /// closest valid one, every value deserialised into its type, numbers checked against
+    /// their declared ranges.
+    ///
+    /// # Errors
+    /// [`ParamsError`] naming the parameter and what is wrong.
     pub fn from_params(p: &ParamMap) -> Result<Self, ParamsError> {
         let bad = |name: &str, reason: String| ParamsError::Value {
             name: name.to_owned(),
             reason,
         };
-        let names = p.strings_or("cameras", &[])?;
-        super::param_spec::check_known(p, &names)?;
-        let names = if names.is_empty() {
+        let listed = match p.get("cameras") {
+            Some(ParamValue::StringArray(names)) => names.clone(),
+            _ => Vec::new(),
+        };
+        super::param_spec::check_known(p, &listed)?;
+        check_ranges(p, &listed)?;
+        let mut tree = tree(p);
+        let params: Params = read(tree.clone(), "")?;
+        let names = if params.cameras.is_empty() {
             vec![String::new()]
         } else {
-            names
+            params.cameras.clone()
         };
         let mut cameras = Vec::new();
         for name in names {
@@ -133,33 +393,35 @@ impl NodeConfig {
                     format!("camera name {name:?} must be letters, digits or _"),
                 ));
             }
+            let block = if name.is_empty() {
+                tree.clone()
+            } else {
+                tree.as_mapping_mut()
+                    .and_then(|m| m.remove(name.as_str()))
+                    .unwrap_or(serde_yaml::Value::Null)
+            };
+            let block = if block.is_null() {
+                serde_yaml::Value::Mapping(serde_yaml::Mapping::new())
+            } else {
+                block
+            };
+            let c: CameraParams = read(block, &name)?;
             let mut cam = CameraConfig {
                 name,
-                camera_frame: None,
-                calibration_file: None,
+                camera_frame: (!c.camera_frame.is_empty()).then_some(c.camera_frame),
+                calibration_file: opt_path(c.calibration.file),
                 precedence: Precedence::default(),
-                initial_pose: Vec::new(),
+                initial_pose: c.camera.pose.given(),
             };
-            let frame = p.str_or(&cam.param("camera_frame"), "")?;
-            cam.camera_frame = (!frame.is_empty()).then_some(frame);
-            cam.calibration_file = opt_path(p.str_or(&cam.param("calibration.file"), "")?);
-            let default = Precedence::default();
-            let names = |v: &[crate::live::Source]| v.iter().map(|s| s.name()).collect::<Vec<_>>();
-            let (di, de) = (names(&default.intrinsics), names(&default.extrinsics));
-            let pi = p.strings_or(&cam.param("calibration.precedence.intrinsics"), &di)?;
-            let pe = p.strings_or(&cam.param("calibration.precedence.extrinsics"), &de)?;
-            let pi: Vec<&str> = pi.iter().map(String::as_str).collect();
-            let pe: Vec<&str> = pe.iter().map(String::as_str).collect();
+            let order = &c.calibration.precedence;
+            let pi: Vec<&str> = order.intrinsics.iter().map(String::as_str).collect();
+            let pe: Vec<&str> = order.extrinsics.iter().map(String::as_str).collect();
             cam.precedence = Precedence::from_names(&pi, &pe)
                 .map_err(|r| bad(&cam.param("calibration.precedence"), r.reason))?;
-            let pose: Vec<(String, ParamValue)> = POSE_NAMES
-                .iter()
-                .filter_map(|n| p.get(&cam.param(n)).map(|v| ((*n).to_owned(), v.clone())))
-                .collect();
-            if !pose.is_empty() && pose.len() != POSE_NAMES.len() {
+            if !cam.initial_pose.is_empty() && cam.initial_pose.len() != POSE_NAMES.len() {
                 let missing: Vec<String> = POSE_NAMES
                     .iter()
-                    .filter(|n| !pose.iter().any(|(m, _)| m == *n))
+                    .filter(|n| !cam.initial_pose.iter().any(|(m, _)| m == *n))
                     .map(|n| cam.param(n))
                     .collect();
                 return Err(bad(
@@ -170,61 +432,30 @@ impl NodeConfig {
                     ),
                 ));
             }
-            cam.initial_pose = pose;
             cameras.push(cam);
         }
-        let reliability = p.str_or("image_reliability", "best_effort")?;
-        let image_reliable = match reliability.as_str() {
-            "best_effort" => false,
-            "reliable" => true,
-            other => {
-                return Err(bad(
-                    "image_reliability",
-                    format!("{other:?}: use best_effort or reliable"),
-                ));
-            }
-        };
-        let backend = p.str_or("model.backend", "flex")?;
-        let test_views = p
-            .strings_or("model.test_views", &[])?
-            .iter()
-            .map(|v| v.parse().map_err(|e: String| bad("model.test_views", e)))
-            .collect::<Result<Vec<_>, _>>()?;
-        let score = p.f64_or("score_threshold", 0.3)?;
-        if !(0.0..=1.0).contains(&score) {
-            return Err(bad("score_threshold", format!("{score} is not in [0, 1]")));
-        }
-        let period = p.f64_or("diagnostics_period_s", 1.0)?;
-        if !(period.is_finite() && period > 0.0) {
-            return Err(bad("diagnostics_period_s", format!("{period} must be > 0")));
-        }
-        let age = p.f64_or("max_frame_age_s", 0.0)?;
-        if !(age.is_finite() && age >= 0.0) {
-            return Err(bad("max_frame_age_s", format!("{age} must be ≥ 0")));
-        }
-        let sync = p.f64_or("calibration_sync_timeout_s", 0.2)?;
-        if !(sync.is_finite() && (0.0..=10.0).contains(&sync)) {
-            return Err(bad(
-                "calibration_sync_timeout_s",
-                format!("{sync} must be in [0, 10] seconds"),
-            ));
-        }
+        let m = params.model;
         Ok(Self {
-            preset: PathBuf::from(p.str_or("model.preset", DEFAULT_PRESET)?),
-            weights: opt_path(p.str_or("model.weights", "")?),
-            random_weights: p.bool_or("model.random_weights", false)?,
-            backend: backend
-                .parse()
-                .map_err(|e| bad("model.backend", format!("{backend:?}: {e}")))?,
-            detection: crate::detector::DetectionSettings::new(score as f32, test_views),
-            road_frame: p.str_or("road_frame", "road")?,
-            diagnostics_period_s: period,
-            max_frame_age_s: (age > 0.0).then_some(age),
-            calibration_sync_timeout_s: sync,
-            image_reliable,
+            preset: PathBuf::from(m.preset),
+            weights: opt_path(m.weights),
+            random_weights: m.random_weights,
+            backend: m.backend,
+            detection: crate::detector::DetectionSettings::new(
+                params.score_threshold as f32,
+                m.test_views,
+            ),
+            road_frame: params.road_frame,
+            diagnostics_period_s: params.diagnostics_period_s,
+            max_frame_age_s: (params.max_frame_age_s > 0.0).then_some(params.max_frame_age_s),
+            calibration_sync_timeout_s: params.calibration_sync_timeout_s,
+            image_reliability: params.image_reliability,
             cameras,
         })
     }
+}
+
+fn opt_path(s: String) -> Option<PathBuf> {
+    (!s.trim().is_empty()).then(|| PathBuf::from(s))
 }
 
 #[cfg(test)]
@@ -309,6 +540,37 @@ mod tests {
         let p =
             parse_params_yaml("/**: {ros__parameters: {image_reliability: fast}}", "/n").unwrap();
         assert!(NodeConfig::from_params(&p).is_err());
+    }
+
+    #[test]
+    fn values_of_the_wrong_type_or_range_are_named() {
+        let read = |text: &str| {
+            let p = parse_params_yaml(text, "/n").unwrap();
+            NodeConfig::from_params(&p).unwrap_err().to_string()
+        };
+        let e = read("/**: {ros__parameters: {score_threshold: high}}");
+        assert!(
+            e.contains("score_threshold") && e.contains("invalid type"),
+            "{e}"
+        );
+        let e = read("/**: {ros__parameters: {score_threshold: 1.5}}");
+        assert!(e.contains("score_threshold: 1.5 is not in [0, 1]"), "{e}");
+        let e = read("/**: {ros__parameters: {model: {backend: gpu}}}");
+        assert!(e.contains("model.backend") && e.contains("gpu"), "{e}");
+        let e = read("/**: {ros__parameters: {image_reliability: fast}}");
+        assert!(
+            e.contains("image_reliability") && e.contains("best_effort"),
+            "{e}"
+        );
+        let e = read("/**: {ros__parameters: {cameras: [a], a: {camera_frame: 3}}}");
+        assert!(e.contains("a.camera_frame"), "{e}");
+        let p = parse_params_yaml(
+            "/**: {ros__parameters: {image_reliability: reliable}}",
+            "/n",
+        )
+        .unwrap();
+        let c = NodeConfig::from_params(&p).unwrap();
+        assert_eq!(c.image_reliability, ImageReliability::Reliable);
     }
 
     #[test]

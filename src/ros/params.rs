@@ -204,61 +204,6 @@ pub fn parse_override(arg: &str) -> Result<(String, ParamValue), ParamsError> {
     Ok((name.trim().to_owned(), yaml_to_param(name, &yaml)?))
 }
 
-/// Typed reads from a [`ParamMap`], each naming the parameter and the expected type on error.
-pub trait ParamRead {
-    /// A string parameter, or `default` when absent.
-    fn str_or(&self, name: &str, default: &str) -> Result<String, ParamsError>;
-    /// A number (double or integer), or `default` when absent.
-    fn f64_or(&self, name: &str, default: f64) -> Result<f64, ParamsError>;
-    /// A boolean, or `default` when absent.
-    fn bool_or(&self, name: &str, default: bool) -> Result<bool, ParamsError>;
-    /// A string array, or `default` when absent.
-    fn strings_or(&self, name: &str, default: &[&str]) -> Result<Vec<String>, ParamsError>;
-}
-
-fn wrong(name: &str, want: &str, got: &ParamValue) -> ParamsError {
-    ParamsError::Value {
-        name: name.to_owned(),
-        reason: format!("must be {want}, got {}", got.type_name()),
-    }
-}
-
-impl ParamRead for ParamMap {
-    fn str_or(&self, name: &str, default: &str) -> Result<String, ParamsError> {
-        match self.get(name) {
-            None | Some(ParamValue::NotSet) => Ok(default.to_owned()),
-            Some(ParamValue::String(s)) => Ok(s.clone()),
-            Some(v) => Err(wrong(name, "a string", v)),
-        }
-    }
-
-    fn f64_or(&self, name: &str, default: f64) -> Result<f64, ParamsError> {
-        match self.get(name) {
-            None | Some(ParamValue::NotSet) => Ok(default),
-            Some(v) => v.as_f64().ok_or_else(|| wrong(name, "a number", v)),
-        }
-    }
-
-    fn bool_or(&self, name: &str, default: bool) -> Result<bool, ParamsError> {
-        match self.get(name) {
-            None | Some(ParamValue::NotSet) => Ok(default),
-            Some(ParamValue::Bool(b)) => Ok(*b),
-            Some(v) => Err(wrong(name, "a bool", v)),
-        }
-    }
-
-    fn strings_or(&self, name: &str, default: &[&str]) -> Result<Vec<String>, ParamsError> {
-        match self.get(name) {
-            None | Some(ParamValue::NotSet) => {
-                Ok(default.iter().map(|s| (*s).to_owned()).collect())
-            }
-            Some(ParamValue::StringArray(v)) => Ok(v.clone()),
-            Some(ParamValue::String(s)) => Ok(s.split(',').map(|s| s.trim().to_owned()).collect()),
-            Some(v) => Err(wrong(name, "a string array", v)),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -286,7 +231,7 @@ other_node:
         assert_eq!(p["camera.pose.pitch"], ParamValue::Double(12.0));
         let q = parse_params_yaml(FILE, "/bevheight").unwrap();
         assert_eq!(q["output_frame"], ParamValue::String("road".into()));
-        assert_eq!(q.f64_or("camera.pose.z", 0.0).unwrap(), 6.0);
+        assert_eq!(q["camera.pose.z"].as_f64(), Some(6.0));
     }
 
     #[test]
@@ -312,12 +257,5 @@ other_node:
             ParamValue::StringArray(vec!["Car".into(), "Cyclist".into()])
         );
         assert!(parse_override("nothing").is_err());
-        let p: ParamMap = [("x".to_owned(), ParamValue::Bool(true))].into();
-        assert!(
-            p.f64_or("x", 0.0)
-                .unwrap_err()
-                .to_string()
-                .contains("must be a number")
-        );
     }
 }

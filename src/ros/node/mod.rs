@@ -208,7 +208,7 @@ pub fn run(
         &identity,
         &cameras,
         &step.stage_names(),
-        config.image_reliable,
+        config.image_reliability.is_reliable(),
     )?;
     let threshold = config.detection.score_threshold;
     for out in &endpoints.outputs {
@@ -269,7 +269,7 @@ pub fn run(
         publisher: diagnostics_publisher,
         cameras: cameras.iter().cloned().zip(image_topics).collect(),
         shared_inputs,
-        image_reliable: config.image_reliable,
+        image_reliable: config.image_reliability.is_reliable(),
         period: Duration::from_secs_f64(config.diagnostics_period_s),
     };
     let ended = runtime.block_on(diagnostics.run_until_signal(&node));

@@ -61,14 +61,7 @@ pub(super) fn node_options(
         ),
         (
             "image_reliability",
-            ParamValue::String(
-                if config.image_reliable {
-                    "reliable"
-                } else {
-                    "best_effort"
-                }
-                .into(),
-            ),
+            ParamValue::String(config.image_reliability.name().into()),
         ),
     ] {
         declared.entry(name.to_owned()).or_insert(value);
