@@ -29,6 +29,7 @@ use super::frames::Frame;
 use super::kitti::{Class, evaluate};
 use super::report::Report;
 use crate::bag::BagReader;
+use crate::data::labels::LabelError;
 use crate::data::labels::dair::{DairCalib, DairLabel};
 use crate::data::sidecar::{GroundTruthSidecar, RawCalib};
 use crate::msgs::vision_msgs::Detection3DArray;
@@ -97,7 +98,7 @@ pub fn dair_calib(raw: &RawCalib) -> DairCalib {
 /// # Errors
 /// [`EvalError::BagContent`] for a detection stamp without a ground-truth frame, a
 /// ground-truth box without side-channel attributes, no detections at all;
-/// [`EvalError::DairField`] for an unknown detection class.
+/// [`LabelError::DairField`] for an unknown detection class.
 pub fn bag_frames(
     sidecar: &GroundTruthSidecar,
     gt: &BTreeMap<i64, Vec<WireBox>>,
@@ -215,7 +216,7 @@ fn build_frames(
                 &b.class, b.centre, b.size[0], b.size[1], b.size[2], b.yaw, b.score,
             );
             let converted = prediction_to_kitti(&rb, &calib, threshold).map_err(|message| {
-                EvalError::DairField {
+                LabelError::DairField {
                     path: pred_bag.to_path_buf(),
                     object: Some(index),
                     field: format!("{stamp_ns}.class_id"),

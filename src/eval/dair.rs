@@ -51,6 +51,7 @@ use super::frames::Frame;
 use super::kitti::{Class, evaluate};
 use super::report::Report;
 use crate::calib::formats::dair::DAIR_IMAGE_SIZE;
+use crate::data::labels::LabelError;
 use crate::data::labels::dair::{
     DairCalib, DairLabel, NUSCENES_CLASSES, label_path, nuscenes_class_of_dair, read_dair_labels,
 };
@@ -355,25 +356,26 @@ pub fn read_predictions(path: &Path) -> Result<BTreeMap<String, Vec<RoadBox>>> {
         source,
     })?;
     let raw: BTreeMap<String, Vec<RoadBox>> =
-        serde_json::from_str(&text).map_err(|source| EvalError::JsonParse {
+        serde_json::from_str(&text).map_err(|source| LabelError::JsonParse {
             path: path.to_path_buf(),
             source,
         })?;
     let mut out = BTreeMap::new();
     for (key, boxes) in raw {
-        let id = normalize_frame_id(&key).ok_or_else(|| EvalError::DairField {
+        let id = normalize_frame_id(&key).ok_or_else(|| LabelError::DairField {
             path: path.to_path_buf(),
             object: None,
             field: key.clone(),
             message: "frame id must be digits (e.g. 000123 or image/000123.jpg)".into(),
         })?;
         if out.insert(id.clone(), boxes).is_some() {
-            return Err(EvalError::DairField {
+            return Err(LabelError::DairField {
                 path: path.to_path_buf(),
                 object: None,
                 field: key,
                 message: format!("frame {id} is given twice"),
-            });
+            }
+            .into());
         }
     }
     Ok(out)
@@ -412,7 +414,7 @@ pub fn load_dair_frames(
         let mut pred = Vec::with_capacity(boxes.len());
         for (index, b) in boxes.iter().enumerate() {
             let converted = prediction_to_kitti(b, &calib, threshold).map_err(|message| {
-                EvalError::DairField {
+                LabelError::DairField {
                     path: pred_path.to_path_buf(),
                     object: Some(index),
                     field: format!("{id}.class"),

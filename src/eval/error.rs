@@ -51,28 +51,6 @@ pub enum EvalError {
         /// What the plotting backend reported.
         message: String,
     },
-    /// A JSON file (DAIR label, calibration or prediction file) is not valid JSON or does not
-    /// have the expected shape.
-    #[error("{path}: {source}")]
-    JsonParse {
-        /// The JSON file.
-        path: PathBuf,
-        /// The parse error (with line and column).
-        #[source]
-        source: serde_json::Error,
-    },
-    /// A field of a DAIR label / calibration / prediction file is missing or invalid.
-    #[error("{path}{}: field `{field}`: {message}", object_label(*.object))]
-    DairField {
-        /// The file.
-        path: PathBuf,
-        /// 0-based index of the object in its list, where the field belongs to one.
-        object: Option<usize>,
-        /// Dotted field name (e.g. `3d_dimensions.w`).
-        field: String,
-        /// What is wrong.
-        message: String,
-    },
     /// A DAIR calibration file is invalid.
     #[error(transparent)]
     Calib(#[from] crate::calib::error::CalibError),
@@ -110,10 +88,6 @@ pub enum EvalError {
         #[source]
         source: serde_json::Error,
     },
-}
-
-fn object_label(object: Option<usize>) -> String {
-    object.map_or_else(String::new, |i| format!(": object {i}"))
 }
 
 /// Shorthand result type of the evaluation module.

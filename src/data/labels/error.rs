@@ -43,7 +43,7 @@ pub enum LabelError {
         /// The text found there.
         value: String,
     },
-    /// A JSON file (DAIR label or calibration) is not valid JSON.
+    /// A JSON file (DAIR label or calibration, or a prediction file) is not valid JSON.
     #[error("{path}: {source}")]
     JsonParse {
         /// The JSON file.
@@ -52,7 +52,7 @@ pub enum LabelError {
         #[source]
         source: serde_json::Error,
     },
-    /// A field of a DAIR label / calibration file is missing or invalid.
+    /// A field of a DAIR label / calibration / prediction file is missing or invalid.
     #[error("{path}{}: field `{field}`: {message}", object_label(*.object))]
     DairField {
         /// The file.
