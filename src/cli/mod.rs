@@ -110,13 +110,43 @@ pub enum Command {
 /// Sets up `tracing` logs on stderr, filtered by `RUST_LOG` (default `info`, with the DDS
 /// stack's own chatter at `warn`).
 pub fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
-    });
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| log_filter(tracing::Level::INFO));
+    let (filter, handle) = tracing_subscriber::reload::Layer::new(filter);
+    let fmt = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
+    if tracing_subscriber::registry()
+        .with(filter)
+        .with(fmt)
+        .try_init()
+        .is_ok()
+    {
+        let _ = LOG_FILTER.set(handle);
+    }
+}
+
+/// The reload handle of the filter [`init_tracing`] installed.
+static LOG_FILTER: std::sync::OnceLock<
+    tracing_subscriber::reload::Handle<tracing_subscriber::EnvFilter, tracing_subscriber::Registry>,
+> = std::sync::OnceLock::new();
+
+/// Our records at `level` and above; the DDS stack's (RustDDS, ros2-client) at ERROR only,
+/// so their per-second warnings (e.g. RustDDS's `try_send_to_locator: Message size`) stay
+/// below the default level.
+fn log_filter(level: tracing::Level) -> tracing_subscriber::EnvFilter {
+    let level = level.to_string().to_ascii_lowercase();
+    tracing_subscriber::EnvFilter::new(format!("{level},rustdds=error,ros2_client=error"))
+}
+
+/// Sets the log level at run time (`--ros-args --log-level`); `RUST_LOG`, when set, wins.
+pub fn set_log_level(level: tracing::Level) {
+    if std::env::var_os("RUST_LOG").is_some() {
+        return;
+    }
+    if let Some(handle) = LOG_FILTER.get() {
+        let _ = handle.reload(log_filter(level));
+    }
 }
 
 /// Dispatches a parsed command line to its job and returns the process exit code.

@@ -12,6 +12,9 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let resolved = ros::resolve(args)?;
+    if let Some(level) = resolved.log_level {
+        super::set_log_level(level);
+    }
     let step = ros::detector_step::load(&resolved.config)?;
     ros::node::run(resolved.identity, resolved.params, resolved.config, step)?;
     Ok(ExitCode::SUCCESS)

@@ -41,6 +41,22 @@ pub struct RosArgs {
     pub node_name: Option<String>,
     /// `__ns:=` remap.
     pub namespace: Option<String>,
+    /// `--log-level LEVEL` (or `NAME:=LEVEL` for this node's name).
+    pub log_level: Option<tracing::Level>,
+}
+
+/// A ROS log level name (`debug`, `info`, `warn`, `error`, `fatal`; any case).
+fn log_level(text: &str) -> Result<tracing::Level, String> {
+    let level = text.rsplit_once(":=").map_or(text, |(_, l)| l);
+    match level.to_ascii_lowercase().as_str() {
+        "debug" => Ok(tracing::Level::DEBUG),
+        "info" => Ok(tracing::Level::INFO),
+        "warn" | "warning" => Ok(tracing::Level::WARN),
+        "error" | "fatal" => Ok(tracing::Level::ERROR),
+        other => Err(format!(
+            "--log-level {other:?}: use debug, info, warn, error or fatal"
+        )),
+    }
 }
 
 /// Parses the trailing arguments (`--ros-args -r a:=b -p n:=v …`).
@@ -70,10 +86,11 @@ pub fn parse_ros_args(args: &[String]) -> Result<RosArgs, String> {
             }
             "-p" | "--param" => out.params.push(value(arg)?),
             "--params-file" => out.params_files.push(PathBuf::from(value(arg)?)),
+            "--log-level" => out.log_level = Some(log_level(&value(arg)?)?),
             other => {
                 return Err(format!(
                     "unsupported argument {other:?}: after --ros-args use -r from:=to, \
-                     -p name:=value or --params-file FILE"
+                     -p name:=value, --params-file FILE or --log-level LEVEL"
                 ));
             }
         }
@@ -121,6 +138,13 @@ mod tests {
         assert_eq!(a.namespace.as_deref(), Some("/site"));
         assert_eq!(a.params, s(&["road_frame:=map"]));
         assert_eq!(a.params_files, vec![PathBuf::from("x.yaml")]);
+        assert_eq!(a.log_level, None);
+        let l = parse_ros_args(&s(&["--ros-args", "--log-level", "WARN"])).unwrap();
+        assert_eq!(l.log_level, Some(tracing::Level::WARN));
+        let l = parse_ros_args(&s(&["--ros-args", "--log-level", "bevheight:=debug"])).unwrap();
+        assert_eq!(l.log_level, Some(tracing::Level::DEBUG));
+        let e = parse_ros_args(&s(&["--ros-args", "--log-level", "loud"])).unwrap_err();
+        assert!(e.contains("loud") && e.contains("debug"), "{e}");
         let e = parse_ros_args(&s(&["--ros-args", "--enclave", "x"])).unwrap_err();
         assert!(e.contains("--enclave"), "{e}");
         assert!(

@@ -49,6 +49,8 @@ pub struct Resolved {
     pub params: ParamMap,
     /// The configuration read from them.
     pub config: NodeConfig,
+    /// `--ros-args --log-level`, if given.
+    pub log_level: Option<tracing::Level>,
 }
 
 /// Resolves the node's identity, parameters and configuration from its arguments and the
@@ -93,5 +95,6 @@ pub fn resolve(args: &NodeArgs) -> anyhow::Result<Resolved> {
         identity,
         params,
         config,
+        log_level: ros.log_level,
     })
 }

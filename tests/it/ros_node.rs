@@ -617,3 +617,50 @@ fn several_cameras_share_one_model_with_their_own_topics() {
         "{west}"
     );
 }
+
+/// Runs the node for `secs` seconds with `ros_args` after `--ros-args`, stops it with SIGTERM
+/// and returns its stderr (the node must exit cleanly).
+fn node_log_with(fx: &Fixture, domain: &str, ros_args: &[&str], secs: u64) -> String {
+    let params = tiny_params(fx, "");
+    let log = fx.path(&format!("log_{domain}.txt"));
+    let mut node = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["node", "--params-file"])
+        .arg(&params)
+        .arg("--ros-args")
+        .args(ros_args)
+        .env("ROS_DOMAIN_ID", domain)
+        .env_remove("RUST_LOG")
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).expect("log file"))
+        .spawn()
+        .expect("spawn bevheight node");
+    std::thread::sleep(Duration::from_secs(secs));
+    let _ = Command::new("kill")
+        .args(["-TERM", &node.id().to_string()])
+        .status();
+    let exit = node.wait().expect("wait node");
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(exit.success(), "node exit {exit:?}; log:\n{text}");
+    text
+}
+
+#[test]
+fn the_log_level_follows_ros_args() {
+    let fx = Fixture::new();
+    let _turn = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let info = node_log_with(&fx, "72", &["-r", "__node:=loud"], 4);
+    assert!(info.contains("running on ROS domain 72"), "{info}");
+    let warn = node_log_with(&fx, "73", &["--log-level", "warn"], 4);
+    assert!(
+        !warn.contains("running on ROS domain") && !warn.contains(" INFO "),
+        "INFO records at --log-level warn:\n{warn}"
+    );
+    let bad = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+        .args(["node", "--ros-args", "--log-level", "loud"])
+        .output()
+        .expect("run bevheight node");
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--log-level \"loud\""));
+}
