@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 
 use anyhow::{Context as _, anyhow};
+use ros2_client::dds::rustdds::Topic;
 use ros2_client::qos::Durability;
 use ros2_client::{Name, Node, Publisher, QosProfile, Subscription};
 
@@ -127,16 +128,26 @@ impl Wiring<'_> {
         Name::parse(&full).map_err(|e| anyhow!("topic name {full:?}: {e:?}"))
     }
 
+    /// The topic of message type `M` under its resolved name.
+    fn topic<M: RosMessage>(
+        &mut self,
+        topic: &str,
+        q: &QosProfile,
+    ) -> anyhow::Result<(Topic, Name)> {
+        let name = self.name(topic)?;
+        let t = self
+            .node
+            .create_topic(&name, M::TYPE.ros2_client_type(), q)
+            .with_context(|| format!("topic {name}"))?;
+        Ok((t, name))
+    }
+
     fn subscription<M: RosMessage + ros2_client::Message + 'static>(
         &mut self,
         topic: &str,
         q: QosProfile,
     ) -> anyhow::Result<Subscription<M>> {
-        let name = self.name(topic)?;
-        let t = self
-            .node
-            .create_topic(&name, M::TYPE.ros2_client_type(), &q)
-            .with_context(|| format!("topic {name}"))?;
+        let (t, name) = self.topic::<M>(topic, &q)?;
         self.node
             .create_subscription(&t, Some(q))
             .with_context(|| format!("subscription {name}"))
@@ -147,11 +158,7 @@ impl Wiring<'_> {
         topic: &str,
         q: QosProfile,
     ) -> anyhow::Result<Publisher<M>> {
-        let name = self.name(topic)?;
-        let t = self
-            .node
-            .create_topic(&name, M::TYPE.ros2_client_type(), &q)
-            .with_context(|| format!("topic {name}"))?;
+        let (t, name) = self.topic::<M>(topic, &q)?;
         self.node
             .create_publisher(&t, Some(q))
             .with_context(|| format!("publisher {name}"))
