@@ -23,6 +23,12 @@
     max_frame_age_s: 0.0          # > 0: drop frames older than this when inference is free
     calibration_sync_timeout_s: 0.2  # a frame waits this long for the camera_info / TF of its stamp
     image_reliability: best_effort  # best_effort matches every publisher; reliable only reliable ones
+    image_transport: raw          # raw (image), compressed (image/compressed) or both
+    use_sim_time: false           # true: run on /clock (a replayed bag's time line)
+    health:
+      min_rate_hz: 0.0            # expected camera rate bounds (0 = none); WARN outside ±10 %
+      max_rate_hz: 0.0
+      stall_periods: 10.0         # ERROR when frames arrive but nothing is published this long
     calibration:
       file: calib/roadside_example.yaml   # start-up calibration (any calib/ format); "" = none
       precedence:

@@ -10,6 +10,7 @@
       weights: models/bevheight_synth_tiny_640.bpk   # your site's weights
     road_frame: road
     score_threshold: 0.3
+    image_transport: compressed   # the intersection's cameras send JPEG (image/compressed)
     cameras: [north, east, south, west]
     north:
       camera_frame: north_camera_optical

@@ -160,6 +160,7 @@ pub fn run(args: &RosIngestArgs) -> anyhow::Result<ExitCode> {
             &setup.dir,
             &spec_path,
             &domain,
+            transport(case.kind),
         )?;
         let d = &r["diagnostics"];
         let before = &r["before"];
@@ -257,6 +258,7 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
             &setup.dir,
             &spec_path,
             &domain,
+            transport(kind),
         )?;
         let sent = r["sent"].as_array().map_or(0, Vec::len);
         let mut latencies: Vec<f64> = r["received"]
@@ -298,6 +300,12 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The node's `image_transport` for a peer input kind: the one stream the camera sends.
+fn transport(kind: &str) -> &'static str {
+    if kind == "jpeg" { "compressed" } else { "raw" }
+}
+
+#[allow(clippy::too_many_arguments)]
 fn run_case(
     python: &str,
     peer_script: &std::path::Path,
@@ -305,6 +313,7 @@ fn run_case(
     dir: &std::path::Path,
     spec: &std::path::Path,
     domain: &str,
+    image_transport: &str,
 ) -> anyhow::Result<serde_json::Value> {
     let mut peer = Command::new(python)
         .arg(peer_script)
@@ -323,6 +332,8 @@ fn run_case(
     let mut node = Command::new(exe)
         .args(["node", "--params-file"])
         .arg(dir.join("params.yaml"))
+        .args(["--ros-args", "-p"])
+        .arg(format!("image_transport:={image_transport}"))
         .env("ROS_DOMAIN_ID", domain)
         .stdout(Stdio::null())
         .stderr(Stdio::null())

@@ -24,7 +24,7 @@ pub mod store;
 pub mod tf;
 
 pub use camera_info::{CameraInfoFields, Roi, intrinsics_from_camera_info};
-pub use diagnostics::{DiagnosticReport, Diagnostics, Level};
+pub use diagnostics::{DiagnosticReport, Diagnostics, HealthConfig, Level};
 pub use pose_params::{ParamValue, PoseLimits, SetParametersResult};
 pub use rejection::Rejection;
 pub use slot::{DropCause, DropCounts, LatestSlot, Taken};

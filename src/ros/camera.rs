@@ -9,6 +9,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use tracing::{debug, info};
 
+use super::clock::NodeClock;
 use super::config::CameraConfig;
 use super::info_history::InfoHistory;
 use crate::frame::Frame;
@@ -25,13 +26,6 @@ pub const RECENT_OUTPUTS: usize = 64;
 
 pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
-}
-
-/// Wall clock in nanoseconds since the epoch (the clock image stamps are in).
-pub fn now_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
 }
 
 /// Wakes the inference thread when any camera's slot gets a frame.
@@ -104,6 +98,8 @@ pub struct Camera {
     /// Recent `camera_info` by stamp, for pairing frames with their intrinsics.
     infos: Mutex<InfoHistory>,
     wake: Arc<Wake>,
+    /// The node's clock (wall, or `/clock` with `use_sim_time`).
+    pub clock: Arc<NodeClock>,
 }
 
 /// What a frame still waits for before it can run with the calibration of its stamp.
@@ -133,12 +129,13 @@ impl Missing {
 
 impl Camera {
     /// A camera with its store, an empty slot (frames older than `max_age_ns` when taken are
-    /// dropped as stale) and fresh diagnostics.
+    /// dropped as stale), fresh diagnostics and the node's clock.
     pub fn new(
         config: CameraConfig,
         store: Arc<CalibrationStore>,
         max_age_ns: Option<i64>,
         wake: Arc<Wake>,
+        clock: Arc<NodeClock>,
     ) -> Self {
         let camera_frame = Mutex::new(config.camera_frame.clone());
         Self {
@@ -151,13 +148,14 @@ impl Camera {
             ingest: Mutex::new(VecDeque::new()),
             infos: Mutex::new(InfoHistory::default()),
             wake,
+            clock,
         }
     }
 
     /// Counts a refused input (and logs it at debug level: refusals can come at frame rate).
     pub fn refuse(&self, r: &Rejection) {
         debug!("{}: refused input: {}", self.config.label(), r.reason);
-        lock(&self.diagnostics).record_malformed(r.cause, now_ns());
+        lock(&self.diagnostics).record_malformed(r.cause, self.clock.now_ns());
     }
 
     /// `image` callback.
@@ -285,7 +283,7 @@ impl Camera {
         tf: &Mutex<TfBuffer>,
         road_frame: &str,
     ) {
-        let now = now_ns();
+        let now = self.clock.now_ns();
         lock(&self.diagnostics).record_input(now);
         let Ok(stamp) = wire::time_to_ns(&header.stamp) else {
             self.refuse(&Rejection::new(
@@ -310,7 +308,7 @@ impl Camera {
         }
         self.update_from_tf(&lock(tf), road_frame, stamp);
         lock(&self.infos).on_image(stamp);
-        {
+        if self.clock.has_time() {
             let mut ingest = lock(&self.ingest);
             ingest.push_back(now - stamp);
             while ingest.len() > 200 {
@@ -322,9 +320,9 @@ impl Camera {
         self.wake.notify();
     }
 
-    /// Records one published output.
-    pub fn record_output(&self, stamp_ns: i64, generation: u64, latency_ns: i64) {
-        lock(&self.diagnostics).record_latency(latency_ns);
+    /// Records one published output (its latency `None` while a simulated clock has no time).
+    pub fn record_output(&self, stamp_ns: i64, generation: u64, latency_ns: Option<i64>) {
+        lock(&self.diagnostics).record_output(self.clock.now_ns(), latency_ns);
         let mut recent = lock(&self.recent);
         recent.push_back((stamp_ns, generation));
         while recent.len() > RECENT_OUTPUTS {
@@ -341,6 +339,7 @@ impl Camera {
             }
         }
         d.set_calibration(self.store.status());
+        d.set_clock(self.clock.name(), self.clock.has_time());
         let mut report = d.report(now_ns);
         drop(d);
         let mut ingest: Vec<i64> = lock(&self.ingest).iter().copied().collect();

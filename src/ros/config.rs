@@ -14,12 +14,16 @@
 //! | `max_frame_age_s` | `0.0` | frames older than this when inference is free are dropped (`stale`); 0 = never |
 //! | `calibration_sync_timeout_s` | `0.2` | how long a frame waits for the `camera_info` and TF of its stamp; then it runs with the newest calibration and is counted; 0 = never wait |
 //! | `image_reliability` | `best_effort` | the image readers' reliability; a best-effort reader matches every publisher |
+//! | `image_transport` | `raw` | the image stream each camera subscribes to: `raw` (`image`), `compressed` (`image/compressed`) or `both` |
+//! | `use_sim_time` | `false` | run on `/clock` (latency, frame age, diagnostics stamps) |
 //! | `cameras` | `[]` | names of several cameras; empty = one camera, unprefixed |
 //! | `[<cam>.]camera_frame` | `""` | camera optical frame for TF; empty = the image's `frame_id` |
 //! | `[<cam>.]calibration.file` | `""` | calibration file (any `calib` format) |
 //! | `[<cam>.]calibration.precedence.intrinsics` | `[camera_info, file]` | first present wins |
 //! | `[<cam>.]calibration.precedence.extrinsics` | `[parameters, tf, file]` | first present wins |
 //! | `[<cam>.]camera.pose.{x,y,z,roll,pitch,yaw}` | — | camera pose (m, deg), dynamic |
+//! | `[<cam>.]health.{min,max}_rate_hz` | `0` | expected input rate bounds (0 = none); WARN outside them ± `health.rate_tolerance` (0.1) |
+//! | `[<cam>.]health.stall_periods` | `10` | ERROR when frames arrive but nothing is published for this many expected periods (at least `health.stall_min_s`, 2 s) |
 //!
 //! Topics of a camera (relative, so they follow the namespace and `-r` remaps): `image`,
 //! `image/compressed`, `camera_info`, `detections`, `label_info`, `markers`,
@@ -32,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 use super::params::{ParamMap, ParamsError};
 use crate::live::pose_params::POSE_NAMES;
-use crate::live::{ParamValue, Precedence};
+use crate::live::{HealthConfig, ParamValue, Precedence};
 
 /// Default model preset: a shipped preset name (or a preset YAML path).
 pub const DEFAULT_PRESET: &str = "bevheight_golden_small";
@@ -50,6 +54,8 @@ pub struct CameraConfig {
     pub precedence: Precedence,
     /// The `camera.pose.*` values given at start (all six or none).
     pub initial_pose: Vec<(String, ParamValue)>,
+    /// What its health check expects (`health.*`).
+    pub health: HealthConfig,
 }
 
 impl CameraConfig {
@@ -105,6 +111,10 @@ pub struct NodeConfig {
     pub calibration_sync_timeout_s: f64,
     /// The image readers' reliability.
     pub image_reliability: ImageReliability,
+    /// Which image stream each camera subscribes to.
+    pub image_transport: ImageTransport,
+    /// Run on `/clock` (`use_sim_time`) instead of the wall clock.
+    pub use_sim_time: bool,
     /// The cameras.
     pub cameras: Vec<CameraConfig>,
 }
@@ -135,6 +145,41 @@ impl ImageReliability {
     }
 }
 
+/// Which image stream a camera subscribes to (`image_transport`), as image_transport's
+/// subscriber parameter: a driver that publishes both streams then sends only the one chosen.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImageTransport {
+    /// `image` (`sensor_msgs/Image`).
+    #[default]
+    Raw,
+    /// `image/compressed` (`sensor_msgs/CompressedImage`).
+    Compressed,
+    /// Both streams (tests, or two publishers of one camera).
+    Both,
+}
+
+impl ImageTransport {
+    /// True when `image` is subscribed.
+    pub fn raw(self) -> bool {
+        self != Self::Compressed
+    }
+
+    /// True when `image/compressed` is subscribed.
+    pub fn compressed(self) -> bool {
+        self != Self::Raw
+    }
+
+    /// The parameter's value.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Raw => "raw",
+            Self::Compressed => "compressed",
+            Self::Both => "both",
+        }
+    }
+}
+
 /// The parameter tree as serde reads it: every field has the default of
 /// [`super::param_spec::PARAMS`]; the camera keys are read by [`CameraParams`].
 #[derive(Debug, Deserialize)]
@@ -147,6 +192,8 @@ struct Params {
     max_frame_age_s: f64,
     calibration_sync_timeout_s: f64,
     image_reliability: ImageReliability,
+    image_transport: ImageTransport,
+    use_sim_time: bool,
     cameras: Vec<String>,
 }
 
@@ -160,6 +207,8 @@ impl Default for Params {
             max_frame_age_s: 0.0,
             calibration_sync_timeout_s: 0.2,
             image_reliability: ImageReliability::default(),
+            image_transport: ImageTransport::default(),
+            use_sim_time: false,
             cameras: Vec::new(),
         }
     }
@@ -198,6 +247,31 @@ struct CameraParams {
     camera_frame: String,
     calibration: CalibrationParams,
     camera: PoseParams,
+    health: HealthParams,
+}
+
+/// `health.*`: the expected input rate and the stall limit (see [`HealthConfig`]).
+#[derive(Debug, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct HealthParams {
+    min_rate_hz: f64,
+    max_rate_hz: f64,
+    rate_tolerance: f64,
+    stall_periods: f64,
+    stall_min_s: f64,
+}
+
+impl Default for HealthParams {
+    fn default() -> Self {
+        let d = HealthConfig::default();
+        Self {
+            min_rate_hz: d.min_rate_hz,
+            max_rate_hz: d.max_rate_hz,
+            rate_tolerance: d.rate_tolerance,
+            stall_periods: d.stall_periods,
+            stall_min_s: d.stall_min_s,
+        }
+    }
 }
 
 /// `calibration.*`.
@@ -412,7 +486,24 @@ impl NodeConfig {
                 calibration_file: opt_path(c.calibration.file),
                 precedence: Precedence::default(),
                 initial_pose: c.camera.pose.given(),
+                health: HealthConfig {
+                    min_rate_hz: c.health.min_rate_hz,
+                    max_rate_hz: c.health.max_rate_hz,
+                    rate_tolerance: c.health.rate_tolerance,
+                    stall_periods: c.health.stall_periods,
+                    stall_min_s: c.health.stall_min_s,
+                },
             };
+            let h = &cam.health;
+            if h.max_rate_hz > 0.0 && h.min_rate_hz > h.max_rate_hz {
+                return Err(bad(
+                    &cam.param("health.min_rate_hz"),
+                    format!(
+                        "{} Hz is above health.max_rate_hz {} Hz; give min <= max (0 = no bound)",
+                        h.min_rate_hz, h.max_rate_hz
+                    ),
+                ));
+            }
             let order = &c.calibration.precedence;
             let pi: Vec<&str> = order.intrinsics.iter().map(String::as_str).collect();
             let pe: Vec<&str> = order.extrinsics.iter().map(String::as_str).collect();
@@ -449,6 +540,8 @@ impl NodeConfig {
             max_frame_age_s: (params.max_frame_age_s > 0.0).then_some(params.max_frame_age_s),
             calibration_sync_timeout_s: params.calibration_sync_timeout_s,
             image_reliability: params.image_reliability,
+            image_transport: params.image_transport,
+            use_sim_time: params.use_sim_time,
             cameras,
         })
     }

@@ -5,9 +5,11 @@
 //! | [`args`] | `bevheight node` flags and the `--ros-args` subset (`-r`, `-p`, `--params-file`) |
 //! | [`params`] | ROS 2 parameter files (`/**: ros__parameters:`) and `-p` overrides |
 //! | [`config`] | the node's configuration from its parameters (table of every parameter) |
-//! | [`convert`] | generated messages ↔ frames, calibration fields, boxes, markers, diagnostics |
+//! | [`param_spec`] | every parameter declared once (type, default, range, dynamic), its JSON schema |
+//! | [`qos`] | the QoS profiles of the endpoints |
 //! | [`step`] | [`DetectStep`]: the node's boundary to the detector |
 //! | [`camera`] | one camera's store, slot, diagnostics and input handlers |
+//! | [`clock`] | the node's clock: wall, or `/clock` with `use_sim_time` |
 //! | [`node`] | DDS wiring, inference thread, diagnostics timer, shutdown |
 //!
 //! Calibration precedence (per camera, configurable): intrinsics `camera_info` > `file`;
@@ -21,6 +23,7 @@
 
 pub mod args;
 pub mod camera;
+pub mod clock;
 pub mod config;
 pub mod detector_step;
 pub mod info_history;

@@ -161,6 +161,14 @@ pub const PARAMS: &[ParamSpec] = &[
     .default("\"best_effort\"")
     .choices(&["best_effort", "reliable"]),
     spec(
+        "image_transport",
+        Text,
+        "which image stream each camera subscribes to: raw (image), compressed \
+         (image/compressed) or both; as image_transport's subscriber parameter",
+    )
+    .default("\"raw\"")
+    .choices(&["raw", "compressed", "both"]),
+    spec(
         "cameras",
         StringArray,
         "names of several cameras (letters, digits, _); empty = one camera, unprefixed",
@@ -169,7 +177,8 @@ pub const PARAMS: &[ParamSpec] = &[
     spec(
         "use_sim_time",
         Bool,
-        "ROS's simulated-time switch; read but not applied yet: the node runs on the wall clock",
+        "run on /clock (rosgraph_msgs/Clock, e.g. from a replayed bag) instead of the wall \
+         clock: latency, frame age and diagnostics stamps follow it",
     )
     .default("false"),
     spec(
@@ -199,6 +208,47 @@ pub const PARAMS: &[ParamSpec] = &[
         "sources of the pose, first present wins (parameters, tf, file)",
     )
     .default("[\"parameters\", \"tf\", \"file\"]")
+    .camera(),
+    spec(
+        "health.min_rate_hz",
+        Double,
+        "lowest expected input rate, Hz (WARN below it, less the tolerance); 0 = no bound",
+    )
+    .default("0.0")
+    .range(0.0, 1000.0)
+    .camera(),
+    spec(
+        "health.max_rate_hz",
+        Double,
+        "highest expected input rate, Hz (WARN above it, plus the tolerance); 0 = no bound",
+    )
+    .default("0.0")
+    .range(0.0, 1000.0)
+    .camera(),
+    spec(
+        "health.rate_tolerance",
+        Double,
+        "fraction the input rate may pass a bound before WARN (0.1 = 10 %)",
+    )
+    .default("0.1")
+    .range(0.0, 1.0)
+    .camera(),
+    spec(
+        "health.stall_periods",
+        Double,
+        "ERROR when frames arrive but nothing is published for this many expected periods \
+         (the longest of the input period, the recent latency and 1 / min_rate_hz)",
+    )
+    .default("10.0")
+    .range(1.0, 1000.0)
+    .camera(),
+    spec(
+        "health.stall_min_s",
+        Double,
+        "the stall ERROR never comes sooner than this, seconds (the first frames load the model)",
+    )
+    .default("2.0")
+    .range(0.0, 3600.0)
     .camera(),
     spec(
         "camera.pose.x",

@@ -91,8 +91,15 @@ fn camera() -> Camera {
         calibration_file: None,
         precedence: Precedence::default(),
         initial_pose: Vec::new(),
+        health: bevheight::live::HealthConfig::default(),
     };
-    Camera::new(config, Arc::new(store), None, Arc::new(Wake::default()))
+    Camera::new(
+        config,
+        Arc::new(store),
+        None,
+        Arc::new(Wake::default()),
+        Arc::new(bevheight::ros::clock::NodeClock::wall()),
+    )
 }
 
 /// What the node's TF callback does: into the buffer, then the store at the latest time.

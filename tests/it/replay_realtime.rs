@@ -235,7 +235,7 @@ fn one_bag_gives_the_same_boxes_through_the_node_replay_and_detect() {
         format!(
             "/**:\n  ros__parameters:\n    model:\n      preset: {PRESET}\n      weights: {WEIGHTS}\n    \
              cameras: [camera]\n    road_frame: road\n    score_threshold: {THRESHOLD}\n    \
-             diagnostics_period_s: 0.5\n"
+             diagnostics_period_s: 0.5\n    image_transport: compressed\n    use_sim_time: true\n"
         ),
     )
     .unwrap();
@@ -350,6 +350,23 @@ fn one_bag_gives_the_same_boxes_through_the_node_replay_and_detect() {
         Some(processed.as_str()),
         "{camera:?}"
     );
+    // use_sim_time: the node's latency and status stamps are on the bag's time line (the
+    // player's /clock), not the wall clock, which is years past the bag's stamps.
+    assert_eq!(value("clock"), Some("sim"), "{camera:?}");
+    let node_latency_ms: f64 = value("latency_p50_ms")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no latency in {camera:?}"));
+    assert!(
+        (0.0..100.0).contains(&node_latency_ms),
+        "the node's sim-time latency is {node_latency_ms} ms"
+    );
+    let first_stamp = stamp_ns(&offline[0].1);
+    let last_stamp = stamp_ns(&offline[FRAMES - 1].1);
+    let status_ns = bevheight::wire::time_to_ns(&last.header.stamp).unwrap();
+    assert!(
+        (first_stamp..last_stamp + 2_000_000_000).contains(&status_ns),
+        "/diagnostics stamped {status_ns}, off the bag's time line {first_stamp}..{last_stamp}"
+    );
     assert!(
         camera.values.iter().all(|kv| {
             !kv.key.starts_with("calibration_not_at_stamp") && !kv.key.starts_with("dropped.")
@@ -365,8 +382,6 @@ fn one_bag_gives_the_same_boxes_through_the_node_replay_and_detect() {
     let _ = child.wait_timeout_or_kill(Duration::from_secs(10));
     let clock: serde_json::Value =
         serde_json::from_str(&line).unwrap_or_else(|e| panic!("clock probe printed {line:?}: {e}"));
-    let first_stamp = stamp_ns(&offline[0].1);
-    let last_stamp = stamp_ns(&offline[FRAMES - 1].1);
     let n = clock["n"].as_u64().unwrap();
     // 40 Hz over ≥ 3 s of playback and drain.
     assert!(n >= 40, "rclpy got {n} /clock messages");

@@ -86,7 +86,8 @@ impl Fixture {
     fn params(&self, extra: &str) -> PathBuf {
         let text = format!(
             "/**:\n  ros__parameters:\n    model:\n      preset: {PRESET}\n      weights: {WEIGHTS}\n    \
-             road_frame: road\n    camera_frame: {CAMERA_FRAME}\n    diagnostics_period_s: 0.2\n{extra}"
+             road_frame: road\n    camera_frame: {CAMERA_FRAME}\n    diagnostics_period_s: 0.2\n    \
+             image_transport: both\n{extra}"
         );
         let path = self.path("params.yaml");
         std::fs::write(&path, text).expect("write params");
@@ -124,6 +125,19 @@ fn start(
     spec: &Path,
     params: &Path,
 ) -> Running {
+    start_with_env(py, fx, scenario, domain, spec, params, &[])
+}
+
+/// [`start`] with extra environment variables for the node.
+fn start_with_env(
+    py: &str,
+    fx: &Fixture,
+    scenario: &str,
+    domain: u16,
+    spec: &Path,
+    params: &Path,
+    node_env: &[(&str, &str)],
+) -> Running {
     let turn = ONE_AT_A_TIME
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
@@ -152,6 +166,7 @@ fn start(
     let node = Command::new(env!("CARGO_BIN_EXE_bevheight"))
         .args(["node", "--params-file", params.to_str().expect("utf-8")])
         .env("ROS_DOMAIN_ID", domain.to_string())
+        .envs(node_env.iter().copied())
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&log).expect("node log"))
         .spawn()
@@ -166,16 +181,36 @@ fn start(
 }
 
 impl Running {
-    /// The peer's result, then a SIGTERM to the node, which must exit cleanly.
-    fn finish(mut self, timeout: Duration) -> Value {
+    /// The peer's result line, parsed.
+    fn result(&self, timeout: Duration) -> Value {
         let line = self.lines.recv_timeout(timeout).unwrap_or_else(|_| {
             panic!(
                 "no result from the peer in {timeout:?}; node log:\n{}",
                 std::fs::read_to_string(&self.log).unwrap_or_default()
             )
         });
-        let result: Value =
-            serde_json::from_str(&line).unwrap_or_else(|e| panic!("peer printed {line:?}: {e}"));
+        serde_json::from_str(&line).unwrap_or_else(|e| panic!("peer printed {line:?}: {e}"))
+    }
+
+    /// Waits for the node to exit on its own; its status and log.
+    fn node_exit(&mut self, timeout: Duration) -> (std::process::ExitStatus, String) {
+        let t0 = Instant::now();
+        loop {
+            if let Some(s) = self.node.try_wait().expect("wait node") {
+                return (s, std::fs::read_to_string(&self.log).unwrap_or_default());
+            }
+            assert!(
+                t0.elapsed() < timeout,
+                "the node still runs after {timeout:?}; log:\n{}",
+                std::fs::read_to_string(&self.log).unwrap_or_default()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// The peer's result, then a SIGTERM to the node, which must exit cleanly.
+    fn finish(mut self, timeout: Duration) -> Value {
+        let result = self.result(timeout);
         let pid = self.node.id().to_string();
         let status = Command::new("kill")
             .args(["-TERM", &pid])
@@ -347,6 +382,12 @@ fn tiny_params(fx: &Fixture, extra: &str) -> PathBuf {
 /// Node parameters running `preset` with random weights (with `cameras:` in `extra`, each
 /// camera's own `camera_frame` goes in `extra` too: a top-level one is refused then).
 fn model_params(fx: &Fixture, preset: &str, extra: &str) -> PathBuf {
+    // Both image streams unless the test chooses one.
+    let transport = if extra.contains("image_transport:") {
+        ""
+    } else {
+        "    image_transport: both\n"
+    };
     let camera_frame = if extra.contains("cameras:") {
         String::new()
     } else {
@@ -354,7 +395,7 @@ fn model_params(fx: &Fixture, preset: &str, extra: &str) -> PathBuf {
     };
     let text = format!(
         "/**:\n  ros__parameters:\n    model:\n      preset: {preset}\n      random_weights: true\n    \
-         road_frame: road\n{camera_frame}    diagnostics_period_s: 0.2\n{extra}"
+         road_frame: road\n{camera_frame}    diagnostics_period_s: 0.2\n{transport}{extra}"
     );
     let path = fx.path("params.yaml");
     std::fs::write(&path, text).expect("write params");
@@ -663,4 +704,113 @@ fn the_log_level_follows_ros_args() {
         .expect("run bevheight node");
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--log-level \"loud\""));
+}
+
+#[test]
+fn the_node_subscribes_only_to_the_chosen_image_transport_and_names_the_other() {
+    let py = crate::py::rclpy();
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({"raw_seconds": 3.0}));
+    let params = tiny_params(&fx, "    image_transport: compressed\n");
+    let r = start(&py, &fx, "transport", 67, &spec, &params).finish(Duration::from_secs(120));
+    assert_eq!(r["raw_answered"], 0, "raw frames are not subscribed: {r}");
+    assert_eq!(r["jpeg_answered"], true, "{r}");
+    let subs = &r["subscribers_end"];
+    assert_eq!(
+        (subs["image"].as_u64(), subs["image/compressed"].as_u64()),
+        (Some(0), Some(1)),
+        "the node reads image/compressed only: {r}"
+    );
+    let d = &r["while_raw"];
+    assert_eq!(d["image_transport"], "compressed", "{d}");
+    assert_eq!(d["image_topics"], "image/compressed", "{d}");
+    let hint = d["unsubscribed_publishers./image"]
+        .as_str()
+        .unwrap_or_default();
+    assert!(
+        hint.contains("set image_transport: raw"),
+        "diagnostics name the fix: {d}"
+    );
+    let message = d["_message"].as_str().unwrap_or_default();
+    assert_eq!(
+        d["_level"], 2,
+        "ERROR: no images on the subscribed stream: {d}"
+    );
+    assert!(
+        message.contains("waiting for images") && message.contains("set image_transport: raw"),
+        "the status message names the fix: {message}"
+    );
+}
+
+#[test]
+fn detector_errors_raise_the_camera_status_to_error() {
+    let py = crate::py::rclpy();
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({"image_hz": 5.0, "seconds": 6.0,
+                              "until_message": "detector failed", "after_s": 1.0}));
+    let params = tiny_params(&fx, "");
+    let run = start_with_env(
+        &py,
+        &fx,
+        "faults",
+        68,
+        &spec,
+        &params,
+        &[("BEVHEIGHT_FAULT_INJECT", "detector_error")],
+    );
+    let r = run.finish(Duration::from_secs(120));
+    assert_eq!(r["answered"], 0, "{r}");
+    let statuses = r["statuses"].as_array().expect("statuses");
+    let failed = statuses
+        .iter()
+        .find(|s| {
+            s["message"]
+                .as_str()
+                .unwrap_or("")
+                .contains("detector failed")
+        })
+        .unwrap_or_else(|| panic!("no status names the detector errors: {r}"));
+    assert_eq!(failed["level"], 2, "ERROR when every frame fails: {failed}");
+    let errors: u64 = failed["detector_errors"]
+        .as_str()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    assert!(errors > 0, "{failed}");
+    assert_eq!(failed["dropped.detector_error"], failed["detector_errors"]);
+}
+
+#[test]
+fn a_panic_in_the_inference_thread_reports_error_and_exits_non_zero() {
+    let py = crate::py::rclpy();
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({"image_hz": 5.0, "seconds": 20.0,
+                              "until_message": "panicked", "after_s": 0.5}));
+    let params = tiny_params(&fx, "");
+    let mut run = start_with_env(
+        &py,
+        &fx,
+        "faults",
+        69,
+        &spec,
+        &params,
+        &[("BEVHEIGHT_FAULT_INJECT", "panic_after=2")],
+    );
+    let r = run.result(Duration::from_secs(120));
+    let (status, log) = run.node_exit(Duration::from_secs(10));
+    assert!(
+        !status.success() && status.code().is_some(),
+        "the node exits with an error code by itself: {status:?}\n{log}"
+    );
+    assert!(
+        log.contains("the inference thread panicked: injected panic after 2 frame(s)"),
+        "{log}"
+    );
+    assert_eq!(r["answered"], 2, "two frames before the panic: {r}");
+    let statuses = r["statuses"].as_array().expect("statuses");
+    let last = statuses
+        .iter()
+        .rev()
+        .find(|s| s["message"].as_str().unwrap_or("").contains("panicked"))
+        .unwrap_or_else(|| panic!("no status reports the panic: {r}"));
+    assert_eq!(last["level"], 2, "{last}");
 }

@@ -306,9 +306,11 @@ class Peer:
         while True:
             rclpy.spin_once(self.node, timeout_sec=0.0)
             for s in self.det_reader.take(N=100):
-                self.detections.append((time.time_ns(), decode_detections(s)))
+                # A writer that went away (the node exited) leaves an InvalidSample.
+                if isinstance(s, Detection3DArray):
+                    self.detections.append((time.time_ns(), decode_detections(s)))
             if self.labels is None:
-                got = self.label_reader.take(N=1)
+                got = [m for m in self.label_reader.take(N=1) if isinstance(m, LabelInfo)]
                 if got:
                     self.labels = {
                         "classes": [c.class_name for c in got[0].class_map],
@@ -566,6 +568,65 @@ def scenario_malformed(p, spec):
     return out
 
 
+def scenario_transport(p, spec):
+    """The node subscribes only to `image/compressed`: raw frames go unanswered and the node
+    says which stream it takes; JPEG frames are answered."""
+    out = {
+        "subscribers": {
+            "image": p.node.count_subscribers(p.ns + "image"),
+            "image/compressed": p.node.count_subscribers(p.ns + "image/compressed"),
+        }
+    }
+    raw = []
+    end = time.monotonic() + spec.get("raw_seconds", 3.0)
+    while time.monotonic() < end:
+        p.publish_info()
+        raw.append(p.publish_raw())
+        p.spin(0.2)
+    v = p.wait_diag(lambda v: any(k.startswith("unsubscribed_publishers.") for k in v), 5)
+    out["raw_answered"] = sum(1 for s in raw if p.detection_for(s) is not None)
+    out["while_raw"] = v
+    stamp, det = p.until_detected(p.publish_jpeg, spec.get("timeout_s", 20))
+    out["jpeg_answered"] = det is not None
+    # Re-counted after the node's discovery has settled.
+    out["subscribers_end"] = {
+        "image": p.node.count_subscribers(p.ns + "image"),
+        "image/compressed": p.node.count_subscribers(p.ns + "image/compressed"),
+    }
+    return out
+
+
+def scenario_faults(p, spec):
+    """Raw frames at `image_hz` for up to `seconds`, every camera status kept; with
+    `until_message`, stops once a status message contains it (then keeps listening `after_s`)."""
+    statuses = []
+    seen = None
+
+    def on_diag(msg):
+        v = diag_values(msg, spec.get("diag_suffix", ": camera"))
+        if v is not None:
+            statuses.append({"level": v["_level"], "message": v["_message"],
+                             "detector_errors": v.get("detector_errors"),
+                             "frames_processed": v.get("frames_processed"),
+                             "dropped.detector_error": v.get("dropped.detector_error")})
+
+    p.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    stamps = []
+    end = time.monotonic() + spec["seconds"]
+    dt = 1.0 / spec["image_hz"]
+    while time.monotonic() < end:
+        p.publish_info()
+        stamps.append(p.publish_raw())
+        p.spin(dt)
+        if seen is None and spec.get("until_message"):
+            if any(spec["until_message"] in s["message"] for s in statuses):
+                seen = time.monotonic()
+                end = min(end, seen + spec.get("after_s", 1.0))
+    return {"sent": len(stamps),
+            "answered": sum(1 for s in stamps if p.detection_for(s) is not None),
+            "statuses": statuses}
+
+
 def main():
     scenario, spec_path = sys.argv[1], sys.argv[2]
     with open(spec_path) as f:
@@ -579,6 +640,8 @@ def main():
         "params": scenario_params,
         "stream": scenario_stream,
         "malformed": scenario_malformed,
+        "transport": scenario_transport,
+        "faults": scenario_faults,
     }[scenario]
     result = fn(p, spec)
     print(json.dumps(result), flush=True)

@@ -10,20 +10,34 @@ use anyhow::Context as _;
 use ros2_client::{Node, Publisher};
 use tracing::{info, warn};
 
+use super::Shutdown;
+use super::endpoints::ImageTopics;
 use crate::live::{DiagnosticReport, Level};
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
-use crate::ros::camera::{Camera, lock, now_ns};
+use crate::ros::camera::{Camera, lock};
+use crate::ros::clock::NodeClock;
 use crate::wire;
 
 /// Refusal counters of the inputs the cameras share (`/tf`, `/tf_static`, parameter sets).
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub(super) struct SharedInputs {
     refused: BTreeMap<&'static str, u64>,
     last_refusal_ns: Option<i64>,
     transforms: u64,
+    clock: Arc<NodeClock>,
 }
 
 impl SharedInputs {
+    /// No counts yet; refusals are timed on `clock`.
+    pub(super) fn new(clock: Arc<NodeClock>) -> Self {
+        Self {
+            refused: BTreeMap::new(),
+            last_refusal_ns: None,
+            transforms: 0,
+            clock,
+        }
+    }
+
     /// Counts received transforms.
     pub(super) fn count_transforms(&mut self, n: usize) {
         self.transforms += n as u64;
@@ -32,7 +46,7 @@ impl SharedInputs {
     /// Counts a refused input under its cause.
     pub(super) fn refuse(&mut self, cause: &'static str) {
         *self.refused.entry(cause).or_default() += 1;
-        self.last_refusal_ns = Some(now_ns());
+        self.last_refusal_ns = Some(self.clock.now_ns());
     }
 
     /// The status of the shared inputs: WARN for 5 s after a refusal.
@@ -71,21 +85,26 @@ pub(super) struct DiagnosticsLoop {
     pub fqn: String,
     /// Publishes `/diagnostics`.
     pub publisher: Publisher<DiagnosticArray>,
-    /// The cameras, with their image topics `(raw, compressed)`.
-    pub cameras: Vec<(Arc<Camera>, (String, String))>,
+    /// The cameras, with their image topics.
+    pub cameras: Vec<(Arc<Camera>, ImageTopics)>,
     /// The shared inputs' counters.
     pub shared_inputs: Arc<Mutex<SharedInputs>>,
     /// Reliable image readers (then publishers they cannot match are flagged).
     pub image_reliable: bool,
     /// The timer period.
     pub period: Duration,
+    /// The node's clock (status stamps and windows).
+    pub clock: Arc<NodeClock>,
+    /// Ends the loop with an error when a part fails for good.
+    pub shutdown: Shutdown,
 }
 
 impl DiagnosticsLoop {
-    /// Publishes `/diagnostics` every period until SIGINT or SIGTERM.
+    /// Publishes `/diagnostics` every period until SIGINT or SIGTERM, or until a part fails
+    /// ([`Shutdown::fail`]): then one last status, ERROR with the reason, and the error.
     ///
     /// # Errors
-    /// When the SIGTERM handler cannot be installed.
+    /// When the SIGTERM handler cannot be installed, or a part failed.
     pub(super) async fn run_until_signal(self, node: &Node) -> anyhow::Result<()> {
         let fqn = &self.fqn;
         let mut tick = tokio::time::interval(self.period);
@@ -96,20 +115,49 @@ impl DiagnosticsLoop {
                 _ = tick.tick() => self.publish(node),
                 _ = tokio::signal::ctrl_c() => { info!("{fqn}: SIGINT, shutting down"); break; }
                 _ = term.recv() => { info!("{fqn}: SIGTERM, shutting down"); break; }
+                why = self.shutdown.failure() => {
+                    self.publish_failure(&why);
+                    // Give the reliable writer a moment to deliver the last status.
+                    tokio::time::sleep(Duration::from_millis(500)).await;
+                    return Err(anyhow::anyhow!("{why}; exiting so that a supervisor restarts the node"));
+                }
             }
         }
         Ok(())
     }
 
+    /// The last status of a failed node: every camera ERROR with the reason.
+    fn publish_failure(&self, why: &str) {
+        let now = self.clock.now_ns();
+        let fqn = &self.fqn;
+        let reports: Vec<(String, DiagnosticReport)> = self
+            .cameras
+            .iter()
+            .map(|(cam, _)| {
+                let mut r = cam.report(now);
+                r.level = Level::Error;
+                r.message = why.to_owned();
+                (format!("{fqn}: {}", cam.config.label()), r)
+            })
+            .collect();
+        if let Err(e) = self
+            .publisher
+            .publish(wire::diagnostics_msg(now, fqn, &reports))
+        {
+            warn!("diagnostics: {e:?}");
+        }
+    }
+
     /// One `/diagnostics` message: a status per camera, one for the shared inputs.
     fn publish(&self, node: &Node) {
-        let now = now_ns();
+        let now = self.clock.now_ns();
         let fqn = &self.fqn;
         let mut reports = Vec::new();
         for (cam, topics) in &self.cameras {
             if self.image_reliable {
                 check_qos(node, cam, topics);
             }
+            check_transport(node, cam, topics);
             reports.push((format!("{fqn}: {}", cam.config.label()), cam.report(now)));
         }
         let shared = lock(&self.shared_inputs).report(now);
@@ -123,9 +171,37 @@ impl DiagnosticsLoop {
     }
 }
 
+/// Flags an image topic with publishers that the chosen `image_transport` does not subscribe
+/// to, while nothing arrives on the subscribed one (the camera publishes the other stream).
+fn check_transport(node: &Node, cam: &Camera, topics: &ImageTopics) {
+    let receiving = lock(&cam.diagnostics).input_rate_hz(cam.clock.now_ns()) > 0.0;
+    for (topic, subscribed) in topics.each() {
+        if subscribed {
+            continue;
+        }
+        let publishers = node.publisher_count(topic);
+        let detail = (publishers > 0 && !receiving).then(|| {
+            let other = if topic == topics.raw {
+                "raw"
+            } else {
+                "compressed"
+            };
+            format!(
+                "{publishers} publisher(s) on {topic}, which image_transport: {} does not \
+                 subscribe; set image_transport: {other}",
+                topics.transport.name()
+            )
+        });
+        lock(&cam.diagnostics).set_unsubscribed_publishers(topic, detail);
+    }
+}
+
 /// Flags a reliable image reader that sees publishers it cannot match (best-effort ones).
-fn check_qos(node: &Node, cam: &Camera, (raw, compressed): &(String, String)) {
-    for topic in [raw, compressed] {
+fn check_qos(node: &Node, cam: &Camera, topics: &ImageTopics) {
+    for (topic, subscribed) in topics.each() {
+        if !subscribed {
+            continue;
+        }
         let discovered = node.publisher_count(topic);
         let detail = (discovered > 0).then(|| {
             format!(
@@ -134,7 +210,7 @@ fn check_qos(node: &Node, cam: &Camera, (raw, compressed): &(String, String)) {
             )
         });
         // Matched publishers deliver frames; only report while nothing arrives.
-        let receiving = lock(&cam.diagnostics).input_rate_hz(now_ns()) > 0.0;
+        let receiving = lock(&cam.diagnostics).input_rate_hz(cam.clock.now_ns()) > 0.0;
         lock(&cam.diagnostics).set_qos_mismatch(topic, detail.filter(|_| !receiving));
     }
 }

@@ -13,18 +13,20 @@ use super::NodeIdentity;
 use super::publish::CameraOutputs;
 use crate::msgs::RosMessage;
 use crate::msgs::diagnostic_msgs::DiagnosticArray;
+use crate::msgs::rosgraph_msgs::Clock;
 use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage, Image};
 use crate::msgs::tf2_msgs::TFMessage;
 use crate::ros::args::remap;
 use crate::ros::camera::Camera;
+use crate::ros::config::ImageTransport;
 use crate::ros::qos::qos;
 
-/// One camera's subscriptions.
+/// One camera's subscriptions (the image streams `image_transport` chose).
 pub(super) struct CameraInputs {
-    /// `image`.
-    pub image: Subscription<Image>,
-    /// `image/compressed`.
-    pub compressed: Subscription<CompressedImage>,
+    /// `image`, unless `image_transport` is `compressed`.
+    pub image: Option<Subscription<Image>>,
+    /// `image/compressed`, unless `image_transport` is `raw`.
+    pub compressed: Option<Subscription<CompressedImage>>,
     /// `camera_info`.
     pub info: Subscription<CameraInfo>,
 }
@@ -35,6 +37,8 @@ pub(super) struct Inputs {
     pub tf: Subscription<TFMessage>,
     /// `/tf_static`.
     pub tf_static: Subscription<TFMessage>,
+    /// `/clock`, with `use_sim_time`.
+    pub clock: Option<Subscription<Clock>>,
     /// Per camera, in `cameras` order.
     pub cameras: Vec<CameraInputs>,
 }
@@ -47,8 +51,29 @@ pub(super) struct Endpoints {
     pub outputs: Vec<CameraOutputs>,
     /// `/diagnostics`.
     pub diagnostics: Publisher<DiagnosticArray>,
-    /// Per camera, the absolute names of `image` and `image/compressed` (QoS checks).
-    pub image_topics: Vec<(String, String)>,
+    /// Per camera, its image topics (QoS and transport checks).
+    pub image_topics: Vec<ImageTopics>,
+}
+
+/// One camera's image topics by their absolute names, and which of them it subscribes to.
+#[derive(Debug, Clone)]
+pub(super) struct ImageTopics {
+    /// `image`.
+    pub raw: String,
+    /// `image/compressed`.
+    pub compressed: String,
+    /// What the camera subscribes to.
+    pub transport: ImageTransport,
+}
+
+impl ImageTopics {
+    /// `(topic, subscribed)` for both streams.
+    pub fn each(&self) -> [(&str, bool); 2] {
+        [
+            (&self.raw, self.transport.raw()),
+            (&self.compressed, self.transport.compressed()),
+        ]
+    }
 }
 
 impl Endpoints {
@@ -62,6 +87,8 @@ impl Endpoints {
         cameras: &[std::sync::Arc<Camera>],
         stage_names: &[String],
         image_reliable: bool,
+        transport: ImageTransport,
+        use_sim_time: bool,
     ) -> anyhow::Result<Self> {
         let reliable = |depth| qos(true, Durability::Volatile, depth);
         let sensor = |reliable_reader: bool| qos(reliable_reader, Durability::Volatile, 1);
@@ -69,20 +96,37 @@ impl Endpoints {
         let tf = w.subscription("/tf", reliable(100))?;
         let tf_static = w.subscription("/tf_static", qos(true, Durability::TransientLocal, 100))?;
         let diagnostics = w.publisher("/diagnostics", reliable(10))?;
+        // rclcpp's ClockQoS: best effort, depth 1.
+        let clock = if use_sim_time {
+            Some(w.subscription("/clock", qos(false, Durability::Volatile, 1))?)
+        } else {
+            None
+        };
         let mut inputs = Vec::new();
         let mut outputs = Vec::new();
         let mut image_topics = Vec::new();
         for cam in cameras {
             let c = &cam.config;
+            let image = if transport.raw() {
+                Some(w.subscription(&c.topic("image"), sensor(image_reliable))?)
+            } else {
+                None
+            };
+            let compressed = if transport.compressed() {
+                Some(w.subscription(&c.topic("image/compressed"), sensor(image_reliable))?)
+            } else {
+                None
+            };
             inputs.push(CameraInputs {
-                image: w.subscription(&c.topic("image"), sensor(image_reliable))?,
-                compressed: w.subscription(&c.topic("image/compressed"), sensor(image_reliable))?,
+                image,
+                compressed,
                 info: w.subscription(&c.topic("camera_info"), sensor(false))?,
             });
-            image_topics.push((
-                w.absolute(&c.topic("image")),
-                w.absolute(&c.topic("image/compressed")),
-            ));
+            image_topics.push(ImageTopics {
+                raw: w.absolute(&c.topic("image")),
+                compressed: w.absolute(&c.topic("image/compressed")),
+                transport,
+            });
             let mut stages = BTreeMap::new();
             for s in stage_names {
                 let topic = c.topic(&format!("debug/processing_time/{s}_ms"));
@@ -104,6 +148,7 @@ impl Endpoints {
             inputs: Inputs {
                 tf,
                 tf_static,
+                clock,
                 cameras: inputs,
             },
             outputs,

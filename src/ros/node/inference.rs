@@ -11,7 +11,7 @@ use tracing::error;
 use super::Shutdown;
 use super::publish::CameraOutputs;
 use crate::live::{Rejection, TfBuffer};
-use crate::ros::camera::{Camera, Pending, lock, now_ns};
+use crate::ros::camera::{Camera, Pending, lock};
 use crate::ros::step::DetectStep;
 
 /// What the inference loop needs to pair frames with their calibration.
@@ -29,7 +29,8 @@ struct Held {
     since: Instant,
 }
 
-/// Starts the inference thread: it serves every camera's newest frame until `shutdown`.
+/// Starts the inference thread: it serves every camera's newest frame until `shutdown`. A panic
+/// in it is caught and handed to [`Shutdown::fail`], so the node reports it and exits non-zero.
 ///
 /// # Errors
 /// When the thread cannot start.
@@ -45,7 +46,19 @@ pub(super) fn spawn(
     std::thread::Builder::new()
         .name("bevheight-inference".into())
         .spawn(move || {
-            inference_loop(&cams, &outputs, &node, step, &road_frame, &sync, &shutdown);
+            let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                inference_loop(&cams, &outputs, &node, step, &road_frame, &sync, &shutdown);
+            }));
+            if let Err(payload) = ran {
+                let what = payload
+                    .downcast_ref::<&str>()
+                    .map(|s| (*s).to_owned())
+                    .or_else(|| payload.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "a panic without a message".to_owned());
+                let message = format!("the inference thread panicked: {what}");
+                error!("{message}");
+                shutdown.fail(message);
+            }
         })
         .context("start the inference thread")
 }
@@ -70,7 +83,7 @@ fn inference_loop(
         for k in 0..cams.len() {
             let i = (next + k) % cams.len();
             let (cam, out_pubs) = (&cams[i], &outputs[i]);
-            let frame_in = match (cam.slot.try_take(now_ns()), held[i].take()) {
+            let frame_in = match (cam.slot.try_take(cam.clock.now_ns()), held[i].take()) {
                 (Some((stamp, pending)), older) => {
                     if older.is_some() {
                         lock(&cam.diagnostics).record_drop("superseded_waiting_for_calibration");
@@ -122,11 +135,11 @@ fn inference_loop(
                 Ok(out) => out,
                 Err(e) => {
                     error!("{}: detection failed: {e}", cam.config.label());
-                    lock(&cam.diagnostics).record_drop("detector_error");
+                    lock(&cam.diagnostics).record_detector_error(cam.clock.now_ns(), e);
                     continue;
                 }
             };
-            let latency = out_pubs.publish(node, road_frame, stamp, &out);
+            let latency = out_pubs.publish(node, &cam.clock, road_frame, stamp, &out);
             tracing::debug!(
                 "{}: {} boxes, generation {}, {:.1} ms",
                 cam.config.label(),

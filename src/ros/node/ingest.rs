@@ -11,6 +11,7 @@ use super::diagnostics::SharedInputs;
 use super::endpoints::Inputs;
 use crate::live::{Rejection, TfBuffer};
 use crate::ros::camera::{Camera, lock};
+use crate::ros::clock::NodeClock;
 use crate::wire::{self, BadStamp};
 
 /// Spawns the ingest tasks on `runtime`.
@@ -21,12 +22,28 @@ pub(super) fn spawn(
     tf: &Arc<Mutex<TfBuffer>>,
     shared_inputs: &Arc<Mutex<SharedInputs>>,
     road_frame: &Arc<str>,
+    clock: &Arc<NodeClock>,
 ) {
     let Inputs {
         tf: tf_sub,
         tf_static: tf_static_sub,
+        clock: clock_sub,
         cameras: subs,
     } = inputs;
+    if let Some(sub) = clock_sub {
+        let clock = Arc::clone(clock);
+        runtime.spawn(async move {
+            let stream = sub.async_stream();
+            futures::pin_mut!(stream);
+            while let Some(r) = stream.next().await {
+                match r.map(|(msg, _)| wire::time_to_ns(&msg.clock)) {
+                    Ok(Ok(ns)) => clock.set_sim_ns(ns),
+                    Ok(Err(e)) => warn!("/clock: {e}"),
+                    Err(e) => warn!("/clock: undecodable: {e:?}"),
+                }
+            }
+        });
+    }
     for (is_static, sub) in [(false, tf_sub), (true, tf_static_sub)] {
         let (tf, cams, diag, road) = (
             Arc::clone(tf),
@@ -62,28 +79,34 @@ pub(super) fn spawn(
     }
     for (cam, sub) in cameras.iter().zip(subs) {
         let (image, compressed, info) = (sub.image, sub.compressed, sub.info);
-        let (c, t, r) = (Arc::clone(cam), Arc::clone(tf), Arc::clone(road_frame));
-        runtime.spawn(async move {
-            let stream = image.async_stream();
-            futures::pin_mut!(stream);
-            while let Some(m) = stream.next().await {
-                match m {
-                    Ok((msg, _)) => c.on_image(msg, &t, &r),
-                    Err(e) => c.refuse(&Rejection::new("image_undecodable", format!("{e:?}"))),
+        if let Some(image) = image {
+            let (c, t, r) = (Arc::clone(cam), Arc::clone(tf), Arc::clone(road_frame));
+            runtime.spawn(async move {
+                let stream = image.async_stream();
+                futures::pin_mut!(stream);
+                while let Some(m) = stream.next().await {
+                    match m {
+                        Ok((msg, _)) => c.on_image(msg, &t, &r),
+                        Err(e) => c.refuse(&Rejection::new("image_undecodable", format!("{e:?}"))),
+                    }
                 }
-            }
-        });
-        let (c, t, r) = (Arc::clone(cam), Arc::clone(tf), Arc::clone(road_frame));
-        runtime.spawn(async move {
-            let stream = compressed.async_stream();
-            futures::pin_mut!(stream);
-            while let Some(m) = stream.next().await {
-                match m {
-                    Ok((msg, _)) => c.on_compressed(msg, &t, &r),
-                    Err(e) => c.refuse(&Rejection::new("compressed_undecodable", format!("{e:?}"))),
+            });
+        }
+        if let Some(compressed) = compressed {
+            let (c, t, r) = (Arc::clone(cam), Arc::clone(tf), Arc::clone(road_frame));
+            runtime.spawn(async move {
+                let stream = compressed.async_stream();
+                futures::pin_mut!(stream);
+                while let Some(m) = stream.next().await {
+                    match m {
+                        Ok((msg, _)) => c.on_compressed(msg, &t, &r),
+                        Err(e) => {
+                            c.refuse(&Rejection::new("compressed_undecodable", format!("{e:?}")))
+                        }
+                    }
                 }
-            }
-        });
+            });
+        }
         let c = Arc::clone(cam);
         runtime.spawn(async move {
             let stream = info.async_stream();

@@ -29,10 +29,11 @@ use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{Context, NodeName};
 use tracing::{error, info};
 
-use super::camera::{Camera, Wake};
+use super::camera::{self, Camera, Wake};
+use super::clock::NodeClock;
 use super::config::NodeConfig;
 use super::params::ParamMap;
-use super::step::DetectStep;
+use super::step::{DetectStep, Fault, FaultInjected};
 use crate::geometry::GeometryConfig;
 use crate::live::{CalibrationStore, ParamValue, StoreConfig, TfBuffer};
 
@@ -91,6 +92,10 @@ pub(super) struct Shutdown {
     cameras: Vec<Arc<Camera>>,
     /// Wakes the inference thread (new frames, or the shutdown).
     pub(super) wake: Arc<Wake>,
+    /// Why the node must stop with an error (a panicked inference thread).
+    failure: Arc<Mutex<Option<String>>>,
+    /// Wakes the diagnostics loop on a failure.
+    failed: Arc<tokio::sync::Notify>,
 }
 
 impl Shutdown {
@@ -100,6 +105,25 @@ impl Shutdown {
             flag: Arc::new(AtomicBool::new(false)),
             cameras,
             wake,
+            failure: Arc::new(Mutex::new(None)),
+            failed: Arc::new(tokio::sync::Notify::new()),
+        }
+    }
+
+    /// A part failed for good: the node publishes an ERROR status and exits non-zero, so that a
+    /// supervisor restarts it.
+    pub(super) fn fail(&self, why: String) {
+        camera::lock(&self.failure).get_or_insert(why);
+        self.failed.notify_one();
+    }
+
+    /// Waits for [`fail`](Self::fail); its reason.
+    pub(super) async fn failure(&self) -> String {
+        loop {
+            if let Some(why) = camera::lock(&self.failure).clone() {
+                return why;
+            }
+            self.failed.notified().await;
         }
     }
 
@@ -124,6 +148,7 @@ fn build_cameras(
     config: &NodeConfig,
     geometry: &GeometryConfig,
     wake: &Arc<Wake>,
+    clock: &Arc<NodeClock>,
 ) -> anyhow::Result<Vec<Arc<Camera>>> {
     let max_age = config.max_frame_age_s.map(|s| (s * 1e9) as i64);
     let mut cameras = Vec::new();
@@ -156,12 +181,31 @@ fn build_cameras(
                 return Err(anyhow!("{}: camera.pose: {}", cam.label(), r.reason));
             }
         }
-        cameras.push(Arc::new(Camera::new(
+        let camera = Camera::new(
             cam.clone(),
             store,
             max_age,
             Arc::clone(wake),
-        )));
+            Arc::clone(clock),
+        );
+        {
+            let mut d = camera::lock(&camera.diagnostics);
+            d.set_health(cam.health);
+            let transport = config.image_transport;
+            let topics: Vec<String> = [
+                ("image", transport.raw()),
+                ("image/compressed", transport.compressed()),
+            ]
+            .into_iter()
+            .filter(|(_, on)| *on)
+            .map(|(t, _)| cam.topic(t))
+            .collect();
+            d.set_transport(vec![
+                ("image_transport".to_owned(), transport.name().to_owned()),
+                ("image_topics".to_owned(), topics.join(", ")),
+            ]);
+        }
+        cameras.push(Arc::new(camera));
     }
     Ok(cameras)
 }
@@ -183,13 +227,24 @@ pub fn run(
     config: NodeConfig,
     step: Box<dyn DetectStep>,
 ) -> anyhow::Result<()> {
+    let step: Box<dyn DetectStep> = match std::env::var("BEVHEIGHT_FAULT_INJECT") {
+        Ok(v) if !v.trim().is_empty() => {
+            let fault: Fault = v.parse().map_err(|e: String| anyhow!(e))?;
+            tracing::warn!("fault injected into the inference path: {fault:?}");
+            Box::new(FaultInjected::new(step, fault))
+        }
+        _ => step,
+    };
     let classes = step.class_names();
     let wake = Arc::new(Wake::default());
-    let cameras = build_cameras(&config, &step.geometry_config(), &wake)?;
+    let clock = Arc::new(NodeClock::for_sim_time(config.use_sim_time));
+    let cameras = build_cameras(&config, &step.geometry_config(), &wake, &clock)?;
     let context = dds_context(&identity)?;
 
     let started = Arc::new(AtomicBool::new(false));
-    let shared_inputs = Arc::new(Mutex::new(diagnostics::SharedInputs::default()));
+    let shared_inputs = Arc::new(Mutex::new(diagnostics::SharedInputs::new(Arc::clone(
+        &clock,
+    ))));
     let options = parameters::node_options(&params, &config, &cameras, &started, &shared_inputs);
     let node_name = NodeName::new(&identity.namespace, &identity.name).map_err(|e| {
         anyhow!(
@@ -209,6 +264,8 @@ pub fn run(
         &cameras,
         &step.stage_names(),
         config.image_reliability.is_reliable(),
+        config.image_transport,
+        config.use_sim_time,
     )?;
     let threshold = config.detection.score_threshold;
     for out in &endpoints.outputs {
@@ -236,7 +293,15 @@ pub fn run(
         diagnostics: diagnostics_publisher,
         image_topics,
     } = endpoints;
-    ingest::spawn(&runtime, inputs, &cameras, &tf, &shared_inputs, &road_frame);
+    ingest::spawn(
+        &runtime,
+        inputs,
+        &cameras,
+        &tf,
+        &shared_inputs,
+        &road_frame,
+        &clock,
+    );
 
     let shutdown = Shutdown::new(cameras.clone(), Arc::clone(&wake));
     let sync = inference::SyncInputs {
@@ -271,6 +336,8 @@ pub fn run(
         shared_inputs,
         image_reliable: config.image_reliability.is_reliable(),
         period: Duration::from_secs_f64(config.diagnostics_period_s),
+        clock: Arc::clone(&clock),
+        shutdown: shutdown.clone(),
     };
     let ended = runtime.block_on(diagnostics.run_until_signal(&node));
 

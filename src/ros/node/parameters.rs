@@ -63,6 +63,10 @@ pub(super) fn node_options(
             "image_reliability",
             ParamValue::String(config.image_reliability.name().into()),
         ),
+        (
+            "image_transport",
+            ParamValue::String(config.image_transport.name().into()),
+        ),
     ] {
         declared.entry(name.to_owned()).or_insert(value);
     }

@@ -9,7 +9,7 @@ use tracing::warn;
 use crate::msgs::std_msgs::Float64;
 use crate::msgs::vision_msgs::{Detection3DArray, LabelInfo};
 use crate::msgs::visualization_msgs::MarkerArray;
-use crate::ros::camera::now_ns;
+use crate::ros::clock::NodeClock;
 use crate::ros::step::StepOutput;
 use crate::wire;
 
@@ -39,14 +39,16 @@ impl CameraOutputs {
     }
 
     /// Publishes the result of the frame stamped `stamp`; returns the latency from the stamp to
-    /// the published detections, nanoseconds (also published, in milliseconds).
+    /// the published detections on the node's clock, nanoseconds (also published, in
+    /// milliseconds), `None` while a simulated clock has no time.
     pub(super) fn publish(
         &self,
         node: &Node,
+        clock: &NodeClock,
         road_frame: &str,
         stamp: i64,
         out: &StepOutput,
-    ) -> i64 {
+    ) -> Option<i64> {
         let boxes = &out.boxes;
         if let Err(e) = self
             .detections
@@ -66,10 +68,13 @@ impl CameraOutputs {
                 let _ = p.publish(Float64 { data: *ms });
             }
         }
-        let latency_ns = now_ns() - stamp;
+        if !clock.has_time() {
+            return None;
+        }
+        let latency_ns = clock.now_ns() - stamp;
         let _ = self.latency.publish(Float64 {
             data: latency_ns as f64 / 1e6,
         });
-        latency_ns
+        Some(latency_ns)
     }
 }
