@@ -107,8 +107,8 @@ pub enum Command {
     Demo(demo::DemoArgs),
 }
 
-/// Sets up `tracing` logs on stderr, filtered by `RUST_LOG` (default `info`, with the DDS
-/// stack's own chatter at `warn`).
+/// Sets up `tracing` logs on stderr (and on `/rosout` once a node attaches), filtered by
+/// `RUST_LOG` (default `info`, with the DDS stack's own chatter at `error`).
 pub fn init_tracing() {
     use tracing_subscriber::layer::SubscriberExt as _;
     use tracing_subscriber::util::SubscriberInitExt as _;
@@ -119,6 +119,7 @@ pub fn init_tracing() {
     if tracing_subscriber::registry()
         .with(filter)
         .with(fmt)
+        .with(crate::ros::rosout::RosoutLayer)
         .try_init()
         .is_ok()
     {

@@ -16,6 +16,7 @@
 //! | `image_reliability` | `best_effort` | the image readers' reliability; a best-effort reader matches every publisher |
 //! | `image_transport` | `raw` | the image stream each camera subscribes to: `raw` (`image`), `compressed` (`image/compressed`) or `both` |
 //! | `use_sim_time` | `false` | run on `/clock` (latency, frame age, diagnostics stamps) |
+//! | `publish_camera_tf` | `true` | the cameras' poses from parameters or a file on `/tf_static` |
 //! | `cameras` | `[]` | names of several cameras; empty = one camera, unprefixed |
 //! | `[<cam>.]camera_frame` | `""` | camera optical frame for TF; empty = the image's `frame_id` |
 //! | `[<cam>.]calibration.file` | `""` | calibration file (any `calib` format) |
@@ -115,6 +116,8 @@ pub struct NodeConfig {
     pub image_transport: ImageTransport,
     /// Run on `/clock` (`use_sim_time`) instead of the wall clock.
     pub use_sim_time: bool,
+    /// Broadcast the cameras' own poses (from parameters or a file) on `/tf_static`.
+    pub publish_camera_tf: bool,
     /// The cameras.
     pub cameras: Vec<CameraConfig>,
 }
@@ -194,6 +197,7 @@ struct Params {
     image_reliability: ImageReliability,
     image_transport: ImageTransport,
     use_sim_time: bool,
+    publish_camera_tf: bool,
     cameras: Vec<String>,
 }
 
@@ -209,6 +213,7 @@ impl Default for Params {
             image_reliability: ImageReliability::default(),
             image_transport: ImageTransport::default(),
             use_sim_time: false,
+            publish_camera_tf: true,
             cameras: Vec::new(),
         }
     }
@@ -542,6 +547,7 @@ impl NodeConfig {
             image_reliability: params.image_reliability,
             image_transport: params.image_transport,
             use_sim_time: params.use_sim_time,
+            publish_camera_tf: params.publish_camera_tf,
             cameras,
         })
     }

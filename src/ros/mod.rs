@@ -7,6 +7,7 @@
 //! | [`config`] | the node's configuration from its parameters (table of every parameter) |
 //! | [`param_spec`] | every parameter declared once (type, default, range, dynamic), its JSON schema |
 //! | [`qos`] | the QoS profiles of the endpoints |
+//! | [`rosout`] | the `tracing` layer that publishes our log records on `/rosout` |
 //! | [`step`] | [`DetectStep`]: the node's boundary to the detector |
 //! | [`camera`] | one camera's store, slot, diagnostics and input handlers |
 //! | [`clock`] | the node's clock: wall, or `/clock` with `use_sim_time` |
@@ -31,6 +32,7 @@ pub mod node;
 pub mod param_spec;
 pub mod params;
 pub mod qos;
+pub mod rosout;
 pub mod step;
 
 pub use args::NodeArgs;

@@ -182,6 +182,13 @@ pub const PARAMS: &[ParamSpec] = &[
     )
     .default("false"),
     spec(
+        "publish_camera_tf",
+        Bool,
+        "broadcast each camera's pose on /tf_static (road_frame ← camera_frame) while it comes \
+         from parameters or a calibration file; never a pose that came from TF",
+    )
+    .default("true"),
+    spec(
         "camera_frame",
         Text,
         "camera optical frame for TF; empty = the image's frame_id",

@@ -1,8 +1,9 @@
-//! Calibration inputs on the wire: `sensor_msgs/CameraInfo` → [`CameraInfoFields`] and
-//! `tf2_msgs/TFMessage` → [`StampedTransform`]s.
+//! Calibration on the wire: `sensor_msgs/CameraInfo` → [`CameraInfoFields`], and
+//! `tf2_msgs/TFMessage` ↔ [`StampedTransform`]s (in from `/tf`, out on `/tf_static`).
 
-use super::time::{BadStamp, time_to_ns};
+use super::time::{BadStamp, header, time_to_ns};
 use crate::live::{CameraInfoFields, Roi, StampedTransform};
+use crate::msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector3};
 use crate::msgs::sensor_msgs::CameraInfo;
 use crate::msgs::tf2_msgs::TFMessage;
 
@@ -43,4 +44,50 @@ pub fn tf_transforms(msg: &TFMessage) -> Vec<Result<StampedTransform, BadStamp>>
             })
         })
         .collect()
+}
+
+/// A `tf2_msgs/TFMessage` of these transforms (the inverse of [`tf_transforms`]).
+pub fn tf_message(transforms: &[StampedTransform]) -> TFMessage {
+    TFMessage {
+        transforms: transforms
+            .iter()
+            .map(|t| {
+                let ([x, y, z], [qx, qy, qz, qw]) = (t.translation, t.rotation);
+                TransformStamped {
+                    header: header(t.stamp_ns, &t.parent),
+                    child_frame_id: t.child.clone(),
+                    transform: Transform {
+                        translation: Vector3 { x, y, z },
+                        rotation: Quaternion {
+                            x: qx,
+                            y: qy,
+                            z: qz,
+                            w: qw,
+                        },
+                    },
+                }
+            })
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transforms_go_out_as_they_come_in() {
+        let t = StampedTransform {
+            parent: "road".into(),
+            child: "camera_optical".into(),
+            stamp_ns: 1_700_000_000_123_456_789,
+            translation: [0.35, -0.42, 6.1],
+            rotation: [0.1, -0.2, 0.3, 0.927_361_849_549_570_3],
+        };
+        let back: Vec<StampedTransform> = tf_transforms(&tf_message(std::slice::from_ref(&t)))
+            .into_iter()
+            .map(Result::unwrap)
+            .collect();
+        assert_eq!(back, vec![t]);
+    }
 }

@@ -22,7 +22,7 @@ pub use boxes::{
     WireBox, WireError, detections_msg, from_detection, markers_msg, to_array, to_detection,
     to_markers,
 };
-pub use camera::{camera_info_fields, tf_transforms};
+pub use camera::{camera_info_fields, tf_message, tf_transforms};
 pub use image::{compressed_to_frame, image_to_frame};
 pub use status::{diagnostics_msg, label_info_msg};
 pub use time::{BadStamp, header, time_from_ns, time_to_ns};

@@ -336,6 +336,13 @@ fn detections_from_rclpy_images_equal_bevheight_detect() {
     assert_eq!(det["frame_id"], "road", "header frame = road_frame");
     assert_same_boxes(det, &bevheight_detect(&png), "bgr8 Image");
 
+    // The pose came from TF: the node does not echo it on /tf_static.
+    assert_eq!(
+        r["node_tf_static"],
+        json!([]),
+        "a pose from TF is never broadcast back"
+    );
+
     let jpeg = &r["jpeg"];
     assert!(
         jpeg["detection"].is_object(),
@@ -813,4 +820,108 @@ fn a_panic_in_the_inference_thread_reports_error_and_exits_non_zero() {
         .find(|s| s["message"].as_str().unwrap_or("").contains("panicked"))
         .unwrap_or_else(|| panic!("no status reports the panic: {r}"));
     assert_eq!(last["level"], 2, "{last}");
+}
+
+#[test]
+fn log_records_at_the_node_level_reach_rosout() {
+    let py = crate::py::rclpy();
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({}));
+    let params = tiny_params(&fx, "");
+    let t0 = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as i64;
+    let r = start(&py, &fx, "rosout", 70, &spec, &params).finish(Duration::from_secs(120));
+    assert_eq!(r["detected"], true, "{r}");
+    assert_eq!(r["refused"][0]["successful"], false, "{r}");
+    let logs = r["logs"].as_array().expect("logs");
+    let find = |level: u64, needle: &str| {
+        logs.iter()
+            .find(|l| l["level"] == level && l["msg"].as_str().unwrap_or_default().contains(needle))
+    };
+    let started = find(20, "running on ROS domain 70")
+        .unwrap_or_else(|| panic!("the INFO start line is not on /rosout: {logs:?}"));
+    assert_eq!(started["name"], "bevheight", "rcl's logger name: {started}");
+    assert!(
+        started["function"]
+            .as_str()
+            .unwrap_or_default()
+            .starts_with("bevheight::ros"),
+        "{started}"
+    );
+    let stamp = started["stamp_ns"].as_i64().unwrap_or(0);
+    assert!(
+        stamp >= t0 && stamp < t0 + 120_000_000_000,
+        "stamped on the node's clock: {started}"
+    );
+    let refused = find(30, "camera.pose.pitch")
+        .unwrap_or_else(|| panic!("the WARN of the refused pose is not on /rosout: {logs:?}"));
+    assert!(
+        refused["msg"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("refused"),
+        "{refused}"
+    );
+    assert!(
+        logs.iter().all(|l| l["level"].as_u64() >= Some(20)),
+        "nothing below the node's INFO level: {logs:?}"
+    );
+    assert!(
+        logs.iter().all(|l| {
+            let f = l["function"].as_str().unwrap_or_default();
+            !f.starts_with("rustdds") && !f.starts_with("ros2_client")
+        }),
+        "the DDS stack's own records stay off /rosout: {logs:?}"
+    );
+}
+
+#[test]
+fn a_pose_from_the_file_or_parameters_is_broadcast_on_tf_static() {
+    let py = crate::py::rclpy();
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({"new_pitch": 14.0}));
+    let params = tiny_params(
+        &fx,
+        &format!(
+            "    calibration:\n      file: {CALIB}\n      precedence:\n        \
+             extrinsics: [parameters, file]\n"
+        ),
+    );
+    let r = start(&py, &fx, "tf_out", 71, &spec, &params).finish(Duration::from_secs(120));
+    assert_eq!(r["detected"], true, "{r}");
+    let first = r["first"].as_array().expect("first");
+    let sent = first
+        .last()
+        .unwrap_or_else(|| panic!("the node put no pose on /tf_static: {r}"));
+    let t = &sent[0];
+    assert_eq!(
+        (t["parent"].as_str(), t["child"].as_str()),
+        (Some("road"), Some(CAMERA_FRAME))
+    );
+    let iso = fx.calibration.extrinsics.camera_to_road;
+    let (tr, q) = (iso.translation.vector, iso.rotation.coords);
+    let got = |key: &str, i: usize| t[key][i].as_f64().unwrap();
+    for (i, want) in [tr.x, tr.y, tr.z].into_iter().enumerate() {
+        assert!((got("t", i) - want).abs() < 1e-9, "translation: {t}");
+    }
+    for (i, want) in [q.x, q.y, q.z, q.w].into_iter().enumerate() {
+        assert!((got("q", i) - want).abs() < 1e-9, "rotation: {t}");
+    }
+    assert_eq!(r["valid"][0]["successful"], true, "{r}");
+    let all = r["all"].as_array().expect("all");
+    let after = all.last().expect("a pose after the set");
+    assert_ne!(
+        after[0]["q"], t["q"],
+        "the pitch set is republished: {all:?}"
+    );
+    assert_eq!(r["camera"]["extrinsics_source"], "parameters", "{r}");
+    // The node reads /tf_static too: only the peer's one transform counts, never its own.
+    let shared = r["shared"]
+        .as_object()
+        .and_then(|m| m.iter().find(|(k, _)| k.ends_with("tf and parameters")))
+        .map(|(_, v)| v.clone())
+        .unwrap_or_else(|| panic!("no tf status: {r}"));
+    assert_eq!(shared["transforms_received"], "1", "{shared}");
 }

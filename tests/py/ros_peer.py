@@ -243,6 +243,19 @@ class Peer:
                 xcdr1,
             ),
         )
+        # /tf_static as a late-joining listener reads it; the peer's own transforms carry stamp 0,
+        # the node's the time it published them.
+        self.tf_static_reader = DataReader(
+            self.dp,
+            Topic(self.dp, "rt/tf_static", TFMessage),
+            qos=Qos(
+                Policy.Reliability.Reliable(duration(seconds=1)),
+                Policy.Durability.TransientLocal,
+                Policy.History.KeepLast(20),
+                xcdr1,
+            ),
+        )
+        self.node_tf_static = []
         self.detections = []  # (receive time ns, decoded)
         self.labels = None
         with open(spec["image_raw"], "rb") as f:
@@ -305,6 +318,17 @@ class Peer:
         end = time.monotonic() + seconds
         while True:
             rclpy.spin_once(self.node, timeout_sec=0.0)
+            for m in self.tf_static_reader.take(N=20):
+                if isinstance(m, TFMessage):
+                    ts = [t for t in m.transforms if t.header.stamp.sec or t.header.stamp.nanosec]
+                    if ts or (not m.transforms and self.node_tf_static):
+                        self.node_tf_static.append([
+                            {"parent": t.header.frame_id, "child": t.child_frame_id,
+                             "t": [t.transform.translation.x, t.transform.translation.y,
+                                   t.transform.translation.z],
+                             "q": [t.transform.rotation.x, t.transform.rotation.y,
+                                   t.transform.rotation.z, t.transform.rotation.w]}
+                            for t in ts])
             for s in self.det_reader.take(N=100):
                 # A writer that went away (the node exited) leaves an InvalidSample.
                 if isinstance(s, Detection3DArray):
@@ -414,6 +438,7 @@ def scenario_detect(p, spec):
         p.publish_jpeg()
         p.spin(0.3)
     out["labels"] = p.labels
+    out["node_tf_static"] = p.node_tf_static
     out["markers"] = [
         {"n": len(m.markers), "first_action": m.markers[0].action if m.markers else None,
          "frame_id": m.markers[0].header.frame_id if m.markers else None,
@@ -627,6 +652,43 @@ def scenario_faults(p, spec):
             "statuses": statuses}
 
 
+def scenario_rosout(p, spec):
+    """/rosout as `ros2 topic echo /rosout` sees it: the node's records while it detects a frame
+    and refuses a pose."""
+    from rcl_interfaces.msg import Log
+
+    logs = []
+    q = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                   history=HistoryPolicy.KEEP_LAST, depth=1000)
+    p.node.create_subscription(
+        Log, "/rosout",
+        lambda m: logs.append({"name": m.name, "level": int.from_bytes(m.level, "little")
+                               if isinstance(m.level, bytes) else int(m.level),
+                               "msg": m.msg, "function": m.function, "line": m.line,
+                               "stamp_ns": m.stamp.sec * 10**9 + m.stamp.nanosec}), q)
+    stamp, det = p.until_detected(p.publish_raw, spec.get("timeout_s", 20))
+    refused = p.set_params([("camera.pose.pitch", 170.0)])
+    p.spin(1.5)
+    return {"detected": det is not None, "refused": refused,
+            "logs": [l for l in logs if "bevheight" in l["name"]]}
+
+
+def scenario_tf_out(p, spec):
+    """The node's own camera pose on /tf_static: after the first detection, then after a pitch
+    set (republished)."""
+    stamp, det = p.until_detected(p.publish_raw, spec.get("timeout_s", 20))
+    p.spin(1.0)
+    first = list(p.node_tf_static)
+    valid = p.set_params([("camera.pose.pitch", spec["new_pitch"])])
+    end = time.monotonic() + 5
+    while time.monotonic() < end and len(p.node_tf_static) <= len(first):
+        p.spin(0.1)
+    p.spin(0.5)
+    v = p.wait_diag(lambda v: v.get("extrinsics_source") == "parameters", 5)
+    return {"detected": det is not None, "first": first, "valid": valid,
+            "all": p.node_tf_static, "camera": v, "shared": p.all_diag()}
+
+
 def main():
     scenario, spec_path = sys.argv[1], sys.argv[2]
     with open(spec_path) as f:
@@ -642,6 +704,8 @@ def main():
         "malformed": scenario_malformed,
         "transport": scenario_transport,
         "faults": scenario_faults,
+        "rosout": scenario_rosout,
+        "tf_out": scenario_tf_out,
     }[scenario]
     result = fn(p, spec)
     print(json.dumps(result), flush=True)

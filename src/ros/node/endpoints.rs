@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use anyhow::{Context as _, anyhow};
 use ros2_client::dds::rustdds::Topic;
 use ros2_client::qos::Durability;
-use ros2_client::{Name, Node, Publisher, QosProfile, Subscription};
+use ros2_client::{Gid, Log, MessageTypeName, Name, Node, Publisher, QosProfile, Subscription};
 
 use super::NodeIdentity;
 use super::publish::CameraOutputs;
@@ -18,7 +18,7 @@ use crate::msgs::sensor_msgs::{CameraInfo, CompressedImage, Image};
 use crate::msgs::tf2_msgs::TFMessage;
 use crate::ros::args::remap;
 use crate::ros::camera::Camera;
-use crate::ros::config::ImageTransport;
+use crate::ros::config::{ImageTransport, NodeConfig};
 use crate::ros::qos::qos;
 
 /// One camera's subscriptions (the image streams `image_transport` chose).
@@ -37,6 +37,8 @@ pub(super) struct Inputs {
     pub tf: Subscription<TFMessage>,
     /// `/tf_static`.
     pub tf_static: Subscription<TFMessage>,
+    /// The node's own `/tf_static` writer, whose samples ingest skips.
+    pub own_tf_static: Option<Gid>,
     /// `/clock`, with `use_sim_time`.
     pub clock: Option<Subscription<Clock>>,
     /// Per camera, in `cameras` order.
@@ -51,6 +53,11 @@ pub(super) struct Endpoints {
     pub outputs: Vec<CameraOutputs>,
     /// `/diagnostics`.
     pub diagnostics: Publisher<DiagnosticArray>,
+    /// `/rosout` (rclcpp's rosout QoS: reliable, transient local, keep last 1000).
+    pub rosout: Publisher<Log>,
+    /// `/tf_static` out (the cameras' own poses; reliable, transient local, keep last 1, as
+    /// tf2's static broadcaster), with `publish_camera_tf`.
+    pub tf_static_out: Option<Publisher<TFMessage>>,
     /// Per camera, its image topics (QoS and transport checks).
     pub image_topics: Vec<ImageTopics>,
 }
@@ -86,18 +93,34 @@ impl Endpoints {
         identity: &NodeIdentity,
         cameras: &[std::sync::Arc<Camera>],
         stage_names: &[String],
-        image_reliable: bool,
-        transport: ImageTransport,
-        use_sim_time: bool,
+        config: &NodeConfig,
     ) -> anyhow::Result<Self> {
+        let image_reliable = config.image_reliability.is_reliable();
+        let transport = config.image_transport;
         let reliable = |depth| qos(true, Durability::Volatile, depth);
         let sensor = |reliable_reader: bool| qos(reliable_reader, Durability::Volatile, 1);
         let mut w = Wiring { node, identity };
         let tf = w.subscription("/tf", reliable(100))?;
         let tf_static = w.subscription("/tf_static", qos(true, Durability::TransientLocal, 100))?;
+        let tf_static_out: Option<Publisher<TFMessage>> = if config.publish_camera_tf {
+            Some(w.publisher("/tf_static", qos(true, Durability::TransientLocal, 1))?)
+        } else {
+            None
+        };
         let diagnostics = w.publisher("/diagnostics", reliable(10))?;
+        let rosout = {
+            let q = qos(true, Durability::TransientLocal, 1000);
+            let name = w.name("/rosout")?;
+            let t = w
+                .node
+                .create_topic(&name, MessageTypeName::new("rcl_interfaces", "Log"), &q)
+                .context("topic /rosout")?;
+            w.node
+                .create_publisher(&t, Some(q))
+                .context("publisher /rosout")?
+        };
         // rclcpp's ClockQoS: best effort, depth 1.
-        let clock = if use_sim_time {
+        let clock = if config.use_sim_time {
             Some(w.subscription("/clock", qos(false, Durability::Volatile, 1))?)
         } else {
             None
@@ -148,11 +171,14 @@ impl Endpoints {
             inputs: Inputs {
                 tf,
                 tf_static,
+                own_tf_static: tf_static_out.as_ref().map(Publisher::gid),
                 clock,
                 cameras: inputs,
             },
             outputs,
             diagnostics,
+            rosout,
+            tf_static_out,
             image_topics,
         })
     }

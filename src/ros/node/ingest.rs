@@ -27,6 +27,7 @@ pub(super) fn spawn(
     let Inputs {
         tf: tf_sub,
         tf_static: tf_static_sub,
+        own_tf_static,
         clock: clock_sub,
         cameras: subs,
     } = inputs;
@@ -55,7 +56,11 @@ pub(super) fn spawn(
             let stream = sub.async_stream();
             futures::pin_mut!(stream);
             while let Some(r) = stream.next().await {
-                let Ok((msg, _)) = r else { continue };
+                let Ok((msg, info)) = r else { continue };
+                // The node's own camera poses (`super::tf_out`) are not a TF source.
+                if Some(info.publisher_gid()) == own_tf_static {
+                    continue;
+                }
                 let mut buffer = lock(&tf);
                 lock(&diag).count_transforms(msg.transforms.len());
                 for t in wire::tf_transforms(&msg) {

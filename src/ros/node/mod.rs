@@ -4,7 +4,8 @@
 //! - [`inference`]: one thread serving every camera's newest frame with the one loaded model;
 //! - [`publish`]: one frame's detections, markers, stage times and latency;
 //! - [`diagnostics`]: the `/diagnostics` timer, which also waits for SIGINT / SIGTERM;
-//! - [`parameters`]: the declared parameters and the run-time validator.
+//! - [`parameters`]: the declared parameters and the run-time validator;
+//! - [`tf_out`]: the cameras' own poses (parameters, file) on `/tf_static`.
 //!
 //! One [`Shutdown`] stops them: the signal ends the diagnostics loop, the shutdown closes every
 //! camera's slot and wakes the inference thread, which finishes its frame and returns. The
@@ -17,6 +18,7 @@ mod inference;
 mod ingest;
 mod parameters;
 mod publish;
+mod tf_out;
 
 use std::collections::BTreeMap;
 use std::net::{IpAddr, Ipv4Addr};
@@ -258,15 +260,8 @@ pub fn run(
         .map_err(|e| anyhow!("create node {}: {e}", identity.fqn()))?;
     started.store(true, Ordering::SeqCst);
 
-    let endpoints = endpoints::Endpoints::create(
-        &mut node,
-        &identity,
-        &cameras,
-        &step.stage_names(),
-        config.image_reliability.is_reliable(),
-        config.image_transport,
-        config.use_sim_time,
-    )?;
+    let endpoints =
+        endpoints::Endpoints::create(&mut node, &identity, &cameras, &step.stage_names(), &config)?;
     let threshold = config.detection.score_threshold;
     for out in &endpoints.outputs {
         out.publish_label_info(&config.road_frame, &classes, threshold);
@@ -291,8 +286,15 @@ pub fn run(
         inputs,
         outputs,
         diagnostics: diagnostics_publisher,
+        rosout,
+        tf_static_out,
         image_topics,
     } = endpoints;
+    super::rosout::attach(
+        rosout,
+        super::rosout::logger_name(&identity.namespace, &identity.name),
+        Arc::clone(&clock),
+    );
     ingest::spawn(
         &runtime,
         inputs,
@@ -304,6 +306,15 @@ pub fn run(
     );
 
     let shutdown = Shutdown::new(cameras.clone(), Arc::clone(&wake));
+    if let Some(publisher) = tf_static_out {
+        let broadcaster = tf_out::TfBroadcaster {
+            publisher,
+            cameras: cameras.clone(),
+            road_frame: config.road_frame.clone(),
+            clock: Arc::clone(&clock),
+        };
+        runtime.spawn(broadcaster.run(shutdown.clone()));
+    }
     let sync = inference::SyncInputs {
         tf: Arc::clone(&tf),
         timeout: Duration::from_secs_f64(config.calibration_sync_timeout_s),
@@ -345,6 +356,7 @@ pub fn run(
     if inference.join().is_err() {
         error!("the inference thread panicked");
     }
+    super::rosout::detach();
     // Dropping the node stops its spinner; the runtime must still be running then.
     drop(node);
     runtime.shutdown_timeout(Duration::from_secs(2));

@@ -15,7 +15,7 @@ use crate::ros::camera::{Camera, lock};
 use crate::ros::config::{CameraConfig, NodeConfig};
 use crate::ros::params::ParamMap;
 
-/// The node options: rosout, the parameter services, every parameter declared with the value
+/// The node options: the parameter services, every parameter declared with the value
 /// in force, and the run-time validator.
 pub(super) fn node_options(
     params: &ParamMap,
@@ -25,7 +25,8 @@ pub(super) fn node_options(
     shared_inputs: &Arc<Mutex<SharedInputs>>,
 ) -> NodeOptions {
     let mut options = NodeOptions::new()
-        .enable_rosout(true)
+        // Our own /rosout writer (`super::endpoints`) publishes the log records.
+        .enable_rosout(false)
         .start_parameter_services(true)
         .parameter_validator(validator(
             cameras
@@ -62,6 +63,11 @@ pub(super) fn node_options(
         (
             "image_reliability",
             ParamValue::String(config.image_reliability.name().into()),
+        ),
+        ("use_sim_time", ParamValue::Bool(config.use_sim_time)),
+        (
+            "publish_camera_tf",
+            ParamValue::Bool(config.publish_camera_tf),
         ),
         (
             "image_transport",
