@@ -925,3 +925,103 @@ fn a_pose_from_the_file_or_parameters_is_broadcast_on_tf_static() {
         .unwrap_or_else(|| panic!("no tf status: {r}"));
     assert_eq!(shared["transforms_received"], "1", "{shared}");
 }
+
+#[test]
+fn pose_parameters_read_the_pose_in_effect_and_every_parameter_describes_itself() {
+    let py = crate::py::rclpy();
+    let fx = Fixture::new();
+    let pose = fx.calibration.extrinsics.pose();
+    let moved = calib::Extrinsics::from_pose(&calib::CameraPose {
+        pitch_deg: pose.pitch_deg + 2.0,
+        ..pose
+    })
+    .camera_to_road;
+    let (t, q) = (moved.translation.vector, moved.rotation.coords);
+    let spec = fx.spec(json!({
+        "new_pitch": 14.0,
+        "describe": ["camera.pose.pitch", "score_threshold", "image_transport",
+                     "health.stall_periods", "model.preset"],
+        "tf_static_2": [{"parent": "road", "child": CAMERA_FRAME,
+                         "t": [t.x, t.y, t.z], "q": [q.x, q.y, q.z, q.w]}],
+    }));
+    let params = tiny_params(&fx, "");
+    let r = start(&py, &fx, "param_info", 72, &spec, &params).finish(Duration::from_secs(120));
+    assert_eq!(r["services"], true, "{r}");
+    assert_eq!(r["detected"], true, "{r}");
+    const DOUBLE: u64 = 3;
+    let read = |which: &str, name: &str| -> f64 {
+        let v = &r[which][name];
+        assert_eq!(
+            v[0].as_u64(),
+            Some(DOUBLE),
+            "{which}.{name} is a double: {r}"
+        );
+        v[1].as_f64().unwrap()
+    };
+    // From TF: the pose the TF chain gives.
+    for (name, want) in [
+        ("z", pose.z),
+        ("pitch", pose.pitch_deg),
+        ("yaw", pose.yaw_deg),
+    ] {
+        let got = read("pose_from_tf", name);
+        assert!((got - want).abs() < 1e-6, "{name}: {got} vs {want}");
+    }
+    // TF moved the camera: the parameters follow.
+    let after = read("pose_after_tf", "pitch");
+    assert!(
+        (after - (pose.pitch_deg + 2.0)).abs() < 1e-6,
+        "pitch after the TF change: {after}"
+    );
+    // A set goes through the store and reads back.
+    assert_eq!(r["set"][0]["successful"], true, "{r}");
+    assert!(
+        (read("pose_after_set", "pitch") - 14.0).abs() < 1e-12,
+        "{r}"
+    );
+    assert_eq!(r["set_read_only"][0]["successful"], false, "{r}");
+
+    let d = &r["described"];
+    let pitch = &d["camera.pose.pitch"];
+    assert_eq!(pitch["type"], DOUBLE);
+    assert_eq!(pitch["read_only"], false, "{pitch}");
+    assert!(
+        pitch["description"].as_str().unwrap().contains("degrees"),
+        "{pitch}"
+    );
+    let threshold = &d["score_threshold"];
+    assert_eq!(threshold["read_only"], true, "{threshold}");
+    assert_eq!(threshold["fp_range"], json!([[0.0, 1.0]]), "{threshold}");
+    assert!(
+        threshold["description"].as_str().unwrap().contains("score"),
+        "{threshold}"
+    );
+    assert_eq!(
+        d["image_transport"]["constraints"], "one of: raw, compressed, both",
+        "{d}"
+    );
+    assert_eq!(
+        d["health.stall_periods"]["fp_range"],
+        json!([[1.0, 1000.0]])
+    );
+    assert!(
+        d["model.preset"]["description"]
+            .as_str()
+            .unwrap()
+            .contains("preset")
+    );
+    let listed: Vec<&str> = r["listed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    for name in [
+        "camera.pose.pitch",
+        "score_threshold",
+        "image_transport",
+        "use_sim_time",
+    ] {
+        assert!(listed.contains(&name), "{name} not listed: {listed:?}");
+    }
+}

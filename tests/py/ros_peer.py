@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 
 import rclpy
+import rclpy.parameter
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy
 from sensor_msgs.msg import Image, CompressedImage, CameraInfo
@@ -689,6 +690,60 @@ def scenario_tf_out(p, spec):
             "all": p.node_tf_static, "camera": v, "shared": p.all_diag()}
 
 
+def scenario_param_info(p, spec):
+    """rclpy's AsyncParameterClient against the node: descriptors, and camera.pose.* reading the
+    pose in effect as it comes from TF, then from a set."""
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(p.node, spec.get("node", "/bevheight"))
+    out = {"services": client.wait_for_services(timeout_sec=10.0)}
+
+    def wait(fut, timeout=5.0):
+        end = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < end:
+            p.spin(0.01)
+        return fut.result() if fut.done() else None
+
+    def pose():
+        names = ["camera.pose." + n for n in ("x", "y", "z", "roll", "pitch", "yaw")]
+        r = wait(client.get_parameters(names))
+        return {n.split(".")[-1]: (v.type, v.double_value) for n, v in zip(names, r.values)} if r else None
+
+    stamp, det = p.until_detected(p.publish_raw, spec.get("timeout_s", 20))
+    out["detected"] = det is not None
+    p.spin(0.5)
+    out["pose_from_tf"] = pose()
+    names = spec["describe"]
+    r = wait(client.describe_parameters(names))
+    out["described"] = {
+        n: {"type": d.type, "description": d.description, "read_only": d.read_only,
+            "constraints": d.additional_constraints,
+            "fp_range": [[x.from_value, x.to_value] for x in d.floating_point_range]}
+        for n, d in zip(names, r.descriptors)
+    } if r else None
+    lst = wait(client.list_parameters([], 0))
+    out["listed"] = sorted(lst.result.names) if lst else None
+    # TF moves the camera: the pose parameters follow.
+    p.send_tf_static(spec["tf_static_2"])
+    end = time.monotonic() + 5
+    moved = None
+    while time.monotonic() < end:
+        p.publish_info()
+        p.publish_raw()
+        p.spin(0.3)
+        moved = pose()
+        if moved and abs(moved["pitch"][1] - out["pose_from_tf"]["pitch"][1]) > 1.0:
+            break
+    out["pose_after_tf"] = moved
+    r = wait(client.set_parameters([rclpy.parameter.Parameter("camera.pose.pitch", value=spec["new_pitch"])]))
+    out["set"] = [{"successful": x.successful, "reason": x.reason} for x in r.results] if r else None
+    p.spin(0.5)
+    out["pose_after_set"] = pose()
+    r = wait(client.set_parameters([rclpy.parameter.Parameter("score_threshold", value=0.9)]))
+    out["set_read_only"] = [{"successful": x.successful, "reason": x.reason} for x in r.results] if r else None
+    return out
+
+
 def main():
     scenario, spec_path = sys.argv[1], sys.argv[2]
     with open(spec_path) as f:
@@ -706,6 +761,7 @@ def main():
         "faults": scenario_faults,
         "rosout": scenario_rosout,
         "tf_out": scenario_tf_out,
+        "param_info": scenario_param_info,
     }[scenario]
     result = fn(p, spec)
     print(json.dumps(result), flush=True)

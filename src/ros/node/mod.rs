@@ -4,7 +4,8 @@
 //! - [`inference`]: one thread serving every camera's newest frame with the one loaded model;
 //! - [`publish`]: one frame's detections, markers, stage times and latency;
 //! - [`diagnostics`]: the `/diagnostics` timer, which also waits for SIGINT / SIGTERM;
-//! - [`parameters`]: the declared parameters and the run-time validator;
+//! - [`parameters`]: the declared parameters, the run-time validator, the pose mirror;
+//! - [`param_server`]: the parameter services (with descriptors) and `/parameter_events`;
 //! - [`tf_out`]: the cameras' own poses (parameters, file) on `/tf_static`.
 //!
 //! One [`Shutdown`] stops them: the signal ends the diagnostics loop, the shutdown closes every
@@ -16,6 +17,7 @@ mod diagnostics;
 mod endpoints;
 mod inference;
 mod ingest;
+mod param_server;
 mod parameters;
 mod publish;
 mod tf_out;
@@ -243,11 +245,10 @@ pub fn run(
     let cameras = build_cameras(&config, &step.geometry_config(), &wake, &clock)?;
     let context = dds_context(&identity)?;
 
-    let started = Arc::new(AtomicBool::new(false));
     let shared_inputs = Arc::new(Mutex::new(diagnostics::SharedInputs::new(Arc::clone(
         &clock,
     ))));
-    let options = parameters::node_options(&params, &config, &cameras, &started, &shared_inputs);
+    let options = parameters::node_options();
     let node_name = NodeName::new(&identity.namespace, &identity.name).map_err(|e| {
         anyhow!(
             "node name {:?} in {:?}: {e:?}",
@@ -258,7 +259,9 @@ pub fn run(
     let mut node = context
         .new_node(node_name, options)
         .map_err(|e| anyhow!("create node {}: {e}", identity.fqn()))?;
-    started.store(true, Ordering::SeqCst);
+    let fqn = identity.fqn();
+    let param_services = param_server::Services::create(&mut node, &fqn)?;
+    let param_events = param_server::events_publisher(&mut node)?;
 
     let endpoints =
         endpoints::Endpoints::create(&mut node, &identity, &cameras, &step.stage_names(), &config)?;
@@ -306,6 +309,25 @@ pub fn run(
     );
 
     let shutdown = Shutdown::new(cameras.clone(), Arc::clone(&wake));
+    let param_server = Arc::new(param_server::ParamServer::new(
+        parameters::declared(&params, &config, &cameras),
+        parameters::validator(&cameras, Arc::clone(&shared_inputs)),
+        param_events,
+        fqn.clone(),
+        config
+            .cameras
+            .iter()
+            .map(|c| c.name.clone())
+            .filter(|n| !n.is_empty())
+            .collect(),
+        Arc::clone(&clock),
+    ));
+    runtime.spawn(Arc::clone(&param_server).serve(param_services));
+    runtime.spawn(parameters::mirror_poses(
+        param_server,
+        cameras.clone(),
+        shutdown.clone(),
+    ));
     if let Some(publisher) = tf_static_out {
         let broadcaster = tf_out::TfBroadcaster {
             publisher,
