@@ -16,6 +16,7 @@
 //! | `image_reliability` | `best_effort` | the image readers' reliability; a best-effort reader matches every publisher |
 //! | `image_transport` | `raw` | the image stream each camera subscribes to: `raw` (`image`), `compressed` (`image/compressed`) or `both` |
 //! | `use_sim_time` | `false` | run on `/clock` (latency, frame age, diagnostics stamps) |
+//! | `output_format` | `vision_msgs` | `vision_msgs` (`detections`), `autoware` (`objects`: `autoware_perception_msgs/DetectedObjects`) or `both` |
 //! | `publish_camera_tf` | `true` | the cameras' poses from parameters or a file on `/tf_static` |
 //! | `cameras` | `[]` | names of several cameras; empty = one camera, unprefixed |
 //! | `[<cam>.]camera_frame` | `""` | camera optical frame for TF; empty = the image's `frame_id` |
@@ -118,6 +119,8 @@ pub struct NodeConfig {
     pub use_sim_time: bool,
     /// Broadcast the cameras' own poses (from parameters or a file) on `/tf_static`.
     pub publish_camera_tf: bool,
+    /// What each camera publishes its boxes as.
+    pub output_format: OutputFormat,
     /// The cameras.
     pub cameras: Vec<CameraConfig>,
 }
@@ -183,6 +186,40 @@ impl ImageTransport {
     }
 }
 
+/// What each camera publishes its boxes as (`output_format`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputFormat {
+    /// `vision_msgs/Detection3DArray` on `detections`.
+    #[default]
+    VisionMsgs,
+    /// `autoware_perception_msgs/DetectedObjects` on `objects`.
+    Autoware,
+    /// Both.
+    Both,
+}
+
+impl OutputFormat {
+    /// True when `detections` is published.
+    pub fn vision_msgs(self) -> bool {
+        self != Self::Autoware
+    }
+
+    /// True when `objects` is published.
+    pub fn autoware(self) -> bool {
+        self != Self::VisionMsgs
+    }
+
+    /// The parameter's value.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::VisionMsgs => "vision_msgs",
+            Self::Autoware => "autoware",
+            Self::Both => "both",
+        }
+    }
+}
+
 /// The parameter tree as serde reads it: every field has the default of
 /// [`super::param_spec::PARAMS`]; the camera keys are read by [`CameraParams`].
 #[derive(Debug, Deserialize)]
@@ -198,6 +235,7 @@ struct Params {
     image_transport: ImageTransport,
     use_sim_time: bool,
     publish_camera_tf: bool,
+    output_format: OutputFormat,
     cameras: Vec<String>,
 }
 
@@ -214,6 +252,7 @@ impl Default for Params {
             image_transport: ImageTransport::default(),
             use_sim_time: false,
             publish_camera_tf: true,
+            output_format: OutputFormat::default(),
             cameras: Vec::new(),
         }
     }
@@ -548,6 +587,7 @@ impl NodeConfig {
             image_transport: params.image_transport,
             use_sim_time: params.use_sim_time,
             publish_camera_tf: params.publish_camera_tf,
+            output_format: params.output_format,
             cameras,
         })
     }

@@ -182,6 +182,14 @@ pub const PARAMS: &[ParamSpec] = &[
     )
     .default("false"),
     spec(
+        "output_format",
+        Text,
+        "what each camera publishes: vision_msgs (vision_msgs/Detection3DArray on detections), \
+         autoware (autoware_perception_msgs/DetectedObjects on objects) or both",
+    )
+    .default("\"vision_msgs\"")
+    .choices(&["vision_msgs", "autoware", "both"]),
+    spec(
         "publish_camera_tf",
         Bool,
         "broadcast each camera's pose on /tf_static (road_frame ← camera_frame) while it comes \

@@ -76,7 +76,7 @@ pub enum WireError {
     },
 }
 
-fn yaw_pose(centre: [f64; 3], yaw: f64) -> Pose {
+pub(super) fn yaw_pose(centre: [f64; 3], yaw: f64) -> Pose {
     let (s, c) = (yaw / 2.0).sin_cos();
     Pose {
         position: Point {

@@ -1025,3 +1025,71 @@ fn pose_parameters_read_the_pose_in_effect_and_every_parameter_describes_itself(
         assert!(listed.contains(&name), "{name} not listed: {listed:?}");
     }
 }
+
+#[test]
+fn autoware_output_carries_the_same_boxes_as_detected_objects() {
+    let py = crate::py::rclpy();
+    let fx = Fixture::new();
+    let spec = fx.spec(json!({}));
+    let params = fx.params("    score_threshold: 0.0\n    output_format: autoware\n");
+    let r = start(&py, &fx, "autoware", 73, &spec, &params).finish(Duration::from_secs(120));
+    assert_eq!(r["detections_received"], 0, "vision_msgs is off: {r}");
+    let objects = &r["objects"];
+    assert!(objects.is_object(), "no DetectedObjects for the frame: {r}");
+    assert_eq!(objects["frame_id"], "road");
+    let png = fx.path("image.png");
+    fx.rgb.save(&png).expect("png");
+    let reference = bevheight_detect(&png);
+    let (o, b) = (
+        objects["objects"].as_array().unwrap(),
+        reference["boxes"].as_array().unwrap(),
+    );
+    assert!(!b.is_empty());
+    assert_eq!(o.len(), b.len(), "one object per box");
+    // Autoware's ObjectClassification labels of our classes.
+    let label = |class: &str| match class.to_ascii_lowercase().as_str() {
+        "car" | "van" => 1,
+        "truck" | "construction_vehicle" => 2,
+        "bus" => 3,
+        "trailer" => 4,
+        "motorcycle" | "motorcyclist" => 5,
+        "bicycle" | "cyclist" => 6,
+        "pedestrian" => 7,
+        _ => 0, // barrier, traffic_cone, …
+    };
+    for (i, (a, b)) in o.iter().zip(b).enumerate() {
+        assert_eq!(
+            a["label"],
+            label(b["class"].as_str().unwrap()),
+            "object {i}: {a} vs {b}"
+        );
+        assert!(
+            (f(&a["existence"]) - f(&b["score"])).abs() < 1e-5,
+            "object {i}: {a}"
+        );
+        assert_eq!(a["existence"], a["class_probability"]);
+        for k in 0..3 {
+            assert!(
+                (f(&a["centre"][k]) - f(&b["centre"][k])).abs() < 1e-3,
+                "object {i}: {a} vs {b}"
+            );
+            assert!(
+                (f(&a["size"][k]) - f(&b["size"][k])).abs() < 1e-4,
+                "object {i}: {a} vs {b}"
+            );
+        }
+        let dyaw = (f(&a["yaw"]) - f(&b["yaw"])).rem_euclid(std::f64::consts::TAU);
+        assert!(
+            dyaw.min(std::f64::consts::TAU - dyaw) < 1e-4,
+            "object {i}: {a} vs {b}"
+        );
+        assert_eq!(
+            (
+                a["shape_type"].as_u64(),
+                a["orientation_availability"].as_u64()
+            ),
+            (Some(0), Some(2))
+        );
+        assert_eq!(a["has_twist"], false);
+    }
+}

@@ -36,7 +36,7 @@ from cyclonedds.sub import DataReader
 from cyclonedds.core import Qos, Policy
 from cyclonedds.util import duration
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import int32, uint32, uint16, float32, float64, sequence, array
+from cyclonedds.idl.types import int32, uint32, uint16, uint8, float32, float64, sequence, array
 
 
 # --- ROS 2 wire types for Cyclone DDS (from msg/*.msg; DDS names as rosidl mangles them) ---
@@ -176,6 +176,90 @@ def decode_detections(msg):
             }
         )
     return {"stamp_ns": stamp_ns(msg.header), "frame_id": msg.header.frame_id, "boxes": out}
+
+
+@dataclass
+class Point32(IdlStruct, typename="geometry_msgs::msg::dds_::Point32_"):
+    x: float32
+    y: float32
+    z: float32
+
+
+@dataclass
+class Polygon(IdlStruct, typename="geometry_msgs::msg::dds_::Polygon_"):
+    points: sequence[Point32]
+
+
+@dataclass
+class Twist(IdlStruct, typename="geometry_msgs::msg::dds_::Twist_"):
+    linear: Vector3
+    angular: Vector3
+
+
+@dataclass
+class TwistWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::TwistWithCovariance_"):
+    twist: Twist
+    covariance: array[float64, 36]
+
+
+@dataclass
+class ObjectClassification(
+    IdlStruct, typename="autoware_perception_msgs::msg::dds_::ObjectClassification_"
+):
+    label: uint8
+    probability: float32
+
+
+@dataclass
+class DetectedObjectKinematics(
+    IdlStruct, typename="autoware_perception_msgs::msg::dds_::DetectedObjectKinematics_"
+):
+    pose_with_covariance: PoseWithCovariance
+    has_position_covariance: bool
+    orientation_availability: uint8
+    twist_with_covariance: TwistWithCovariance
+    has_twist: bool
+    has_twist_covariance: bool
+
+
+@dataclass
+class Shape(IdlStruct, typename="autoware_perception_msgs::msg::dds_::Shape_"):
+    type: uint8
+    footprint: Polygon
+    dimensions: Vector3
+
+
+@dataclass
+class DetectedObject(IdlStruct, typename="autoware_perception_msgs::msg::dds_::DetectedObject_"):
+    existence_probability: float32
+    classification: sequence[ObjectClassification]
+    kinematics: DetectedObjectKinematics
+    shape: Shape
+
+
+@dataclass
+class DetectedObjects(IdlStruct, typename="autoware_perception_msgs::msg::dds_::DetectedObjects_"):
+    header: Header
+    objects: sequence[DetectedObject]
+
+
+def decode_objects(msg):
+    out = []
+    for o in msg.objects:
+        pose = o.kinematics.pose_with_covariance.pose
+        q = pose.orientation
+        out.append({
+            "label": int(o.classification[0].label) if o.classification else None,
+            "class_probability": o.classification[0].probability if o.classification else None,
+            "existence": o.existence_probability,
+            "centre": [pose.position.x, pose.position.y, pose.position.z],
+            "size": [o.shape.dimensions.x, o.shape.dimensions.y, o.shape.dimensions.z],
+            "yaw": 2.0 * math.atan2(q.z, q.w),
+            "shape_type": int(o.shape.type),
+            "orientation_availability": int(o.kinematics.orientation_availability),
+            "has_twist": o.kinematics.has_twist,
+        })
+    return {"stamp_ns": stamp_ns(msg.header), "frame_id": msg.header.frame_id, "objects": out}
 
 
 def diag_values(arr, suffix):
@@ -744,6 +828,28 @@ def scenario_param_info(p, spec):
     return out
 
 
+def scenario_autoware(p, spec):
+    """`output_format: autoware`: the boxes of a raw frame as DetectedObjects on `objects`."""
+    rel = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(50),
+              Policy.DataRepresentation(use_cdrv0_representation=True))
+    reader = DataReader(p.dp, Topic(p.dp, "rt/" + p.ns + "objects", DetectedObjects), qos=rel)
+    got = []
+    end = time.monotonic() + spec.get("timeout_s", 20)
+    stamps = []
+    while time.monotonic() < end:
+        p.publish_info()
+        stamps.append(p.publish_raw())
+        t_end = time.monotonic() + 0.4
+        while time.monotonic() < t_end:
+            p.spin(0.02)
+            got += [decode_objects(m) for m in reader.take(N=10) if isinstance(m, DetectedObjects)]
+        match = [g for g in got if g["stamp_ns"] in stamps]
+        if match:
+            p.spin(1.0)
+            return {"objects": match[0], "detections_received": len(p.detections)}
+    return {"objects": None, "detections_received": len(p.detections)}
+
+
 def main():
     scenario, spec_path = sys.argv[1], sys.argv[2]
     with open(spec_path) as f:
@@ -762,6 +868,7 @@ def main():
         "rosout": scenario_rosout,
         "tf_out": scenario_tf_out,
         "param_info": scenario_param_info,
+        "autoware": scenario_autoware,
     }[scenario]
     result = fn(p, spec)
     print(json.dumps(result), flush=True)

@@ -157,7 +157,16 @@ impl Endpoints {
             }
             outputs.push(CameraOutputs {
                 label: c.label().to_owned(),
-                detections: w.publisher(&c.topic("detections"), reliable(10))?,
+                detections: if config.output_format.vision_msgs() {
+                    Some(w.publisher(&c.topic("detections"), reliable(10))?)
+                } else {
+                    None
+                },
+                objects: if config.output_format.autoware() {
+                    Some(w.publisher(&c.topic("objects"), reliable(10))?)
+                } else {
+                    None
+                },
                 markers: w.publisher(&c.topic("markers"), reliable(1))?,
                 label_info: w.publisher(
                     &c.topic("label_info"),

@@ -64,6 +64,10 @@ pub(super) fn declared(
         ),
         ("use_sim_time", ParamValue::Bool(config.use_sim_time)),
         (
+            "output_format",
+            ParamValue::String(config.output_format.name().into()),
+        ),
+        (
             "publish_camera_tf",
             ParamValue::Bool(config.publish_camera_tf),
         ),

@@ -1,11 +1,13 @@
-//! Publishing one frame's result: `detections`, `markers` (only while someone subscribes),
-//! the per-stage times and the pipeline latency; `label_info` once at start.
+//! Publishing one frame's result: `detections` and / or `objects` (as `output_format` chooses),
+//! `markers` (only while someone subscribes), the per-stage times and the pipeline latency;
+//! `label_info` once at start.
 
 use std::collections::BTreeMap;
 
 use ros2_client::{Node, Publisher};
 use tracing::warn;
 
+use crate::msgs::autoware_perception_msgs::DetectedObjects;
 use crate::msgs::std_msgs::Float64;
 use crate::msgs::vision_msgs::{Detection3DArray, LabelInfo};
 use crate::msgs::visualization_msgs::MarkerArray;
@@ -17,8 +19,10 @@ use crate::wire;
 pub(super) struct CameraOutputs {
     /// The camera's label for logs.
     pub label: String,
-    /// `detections`.
-    pub detections: Publisher<Detection3DArray>,
+    /// `detections` (vision_msgs), unless `output_format` is `autoware`.
+    pub detections: Option<Publisher<Detection3DArray>>,
+    /// `objects` (autoware_perception_msgs), when `output_format` asks for it.
+    pub objects: Option<Publisher<DetectedObjects>>,
     /// `markers`.
     pub markers: Publisher<MarkerArray>,
     /// `label_info` (transient local).
@@ -50,11 +54,15 @@ impl CameraOutputs {
         out: &StepOutput,
     ) -> Option<i64> {
         let boxes = &out.boxes;
-        if let Err(e) = self
-            .detections
-            .publish(wire::detections_msg(stamp, road_frame, boxes))
+        if let Some(p) = &self.detections
+            && let Err(e) = p.publish(wire::detections_msg(stamp, road_frame, boxes))
         {
             warn!("{}: detections: {e:?}", self.label);
+        }
+        if let Some(p) = &self.objects
+            && let Err(e) = p.publish(wire::objects_msg(stamp, road_frame, boxes))
+        {
+            warn!("{}: objects: {e:?}", self.label);
         }
         if self.markers.get_subscription_count(node) > 0
             && let Err(e) = self
