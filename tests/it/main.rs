@@ -17,6 +17,7 @@ mod frame_decode;
 mod frame_sync;
 mod geometry_golden;
 mod geometry_random;
+mod launch_files;
 mod layers;
 mod live_calibration;
 mod malformed_inputs;
