@@ -160,7 +160,7 @@ pub fn run(args: &RosIngestArgs) -> anyhow::Result<ExitCode> {
             &setup.dir,
             &spec_path,
             &domain,
-            transport(case.kind),
+            &[format!("image_transport:={}", transport(case.kind))],
         )?;
         let d = &r["diagnostics"];
         let before = &r["before"];
@@ -242,7 +242,15 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
         "\n| case | sent | published | published % | latency p50 | latency p95 | pose sets ok |"
     );
     println!("|---|---:|---:|---:|---:|---:|---:|");
-    for (i, kind) in ["jpeg", "raw"].into_iter().enumerate() {
+    // The node's image reader best effort (the default) and, for raw frames, reliable: a raw
+    // 1080p frame is ~95 UDP fragments, and a best-effort reader loses the whole frame with any
+    // one of them; a reliable reader has lost fragments repaired.
+    let cases = [
+        ("jpeg", "best_effort"),
+        ("raw", "best_effort"),
+        ("raw", "reliable"),
+    ];
+    for (i, (kind, reliability)) in cases.into_iter().enumerate() {
         let spec = setup.spec(serde_json::json!({
             "image_hz": args.hz, "param_hz": args.param_hz, "seconds": args.seconds,
             "pitches": [11.5, 12.0, 12.5], "kind": kind, "reliable_publisher": true,
@@ -258,7 +266,10 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
             &setup.dir,
             &spec_path,
             &domain,
-            transport(kind),
+            &[
+                format!("image_transport:={}", transport(kind)),
+                format!("image_reliability:={reliability}"),
+            ],
         )?;
         let sent = r["sent"].as_array().map_or(0, Vec::len);
         let mut latencies: Vec<f64> = r["received"]
@@ -281,7 +292,7 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
                 .map_or("n/a".to_string(), |v| format!("{v:.1} ms"))
         };
         println!(
-            "| {}×{} {} | {sent} | {published} | {:.1} | {} | {} | {}/{} |",
+            "| {}×{} {}, {reliability} reader | {sent} | {published} | {:.1} | {} | {} | {}/{} |",
             setup.width,
             setup.height,
             if kind == "raw" {
@@ -300,7 +311,8 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The node's `image_transport` for a peer input kind: the one stream the camera sends.
+/// The node's `image_transport` for a peer input kind: the one stream the camera sends (the
+/// node's `-p` overrides of a case are `name:=value` texts).
 fn transport(kind: &str) -> &'static str {
     if kind == "jpeg" { "compressed" } else { "raw" }
 }
@@ -313,7 +325,7 @@ fn run_case(
     dir: &std::path::Path,
     spec: &std::path::Path,
     domain: &str,
-    image_transport: &str,
+    overrides: &[String],
 ) -> anyhow::Result<serde_json::Value> {
     let mut peer = Command::new(python)
         .arg(peer_script)
@@ -332,8 +344,8 @@ fn run_case(
     let mut node = Command::new(exe)
         .args(["node", "--params-file"])
         .arg(dir.join("params.yaml"))
-        .args(["--ros-args", "-p"])
-        .arg(format!("image_transport:={image_transport}"))
+        .arg("--ros-args")
+        .args(overrides.iter().flat_map(|o| ["-p", o.as_str()]))
         .env("ROS_DOMAIN_ID", domain)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
