@@ -23,6 +23,8 @@
     max_frame_age_s: 0.0          # > 0: drop frames older than this when inference is free
     calibration_sync_timeout_s: 0.2  # a frame waits this long for the camera_info / TF of its stamp
     image_reliability: best_effort  # best_effort matches every publisher; reliable only reliable ones
+                                    # (set reliable for raw 1080p Image from a reliable publisher:
+                                    # a best-effort reader loses most 6 MB frames)
     image_transport: raw          # raw (image), compressed (image/compressed) or both
     use_sim_time: false           # true: run on /clock (a replayed bag's time line)
     health:
