@@ -6,7 +6,8 @@ Needs: pip install rosbags mcap
 Subcommands (all print JSON on stdout):
 
   write OUT --msg-dir DIR
-      Writes rosbag2 bags with rosbags (MCAP, MCAP with zstd storage compression, sqlite3) and
+      Writes rosbag2 bags with rosbags (MCAP, MCAP with zstd storage compression, sqlite3, and
+      both with rosbag2's file- and message-mode zstd compression) and
       re-chunks the MCAP with the `mcap` package (lz4 with summary, zstd without summary/index).
       vision_msgs (not in rosbags' Jazzy store) are registered from our msg/ folder with
       rosbags.typesys.get_types_from_msg. Writes OUT/expected.json: every message written, as
@@ -189,10 +190,14 @@ def build_messages(ts):
     return out
 
 
-def write_bag(path: Path, ts, msgs, plugin, storage_zstd: bool = False) -> None:
+def write_bag(path: Path, ts, msgs, plugin, storage_zstd: bool = False, rosbag2_zstd=None) -> None:
+    """`storage_zstd`: MCAP chunk compression; `rosbag2_zstd`: rosbag2's own compression mode
+    (CompressionMode.FILE or .MESSAGE, zstd)."""
     writer = Writer(path, version=9, storage_plugin=plugin)
     if storage_zstd:
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    if rosbag2_zstd is not None:
+        writer.set_compression(rosbag2_zstd, CompressionFormat.ZSTD)
     with writer:
         conns = {}
         for topic, typ, _, _ in msgs:
@@ -238,6 +243,11 @@ def cmd_write(out: Path, msg_dir: Path) -> dict:
     write_bag(out / 'rosbags_mcap', ts, msgs, StoragePlugin.MCAP)
     write_bag(out / 'rosbags_sqlite3', ts, msgs, StoragePlugin.SQLITE3)
     write_bag(out / 'rosbags_mcap_zstd', ts, msgs, StoragePlugin.MCAP, storage_zstd=True)
+    # rosbag2 compression, as `ros2 bag record --compression-mode file|message` writes it.
+    for mode in (CompressionMode.FILE, CompressionMode.MESSAGE):
+        for name, plugin in (('sqlite3', StoragePlugin.SQLITE3), ('mcap', StoragePlugin.MCAP)):
+            write_bag(out / f'rosbags_{name}_{mode.name.lower()}_zstd', ts, msgs, plugin,
+                      rosbag2_zstd=mode)
     src = out / 'rosbags_mcap' / 'rosbags_mcap.mcap'
     rechunk(src, out / 'lz4_summary.mcap', CompressionType.LZ4, summary=True)
     rechunk(src, out / 'zstd_no_summary.mcap', CompressionType.ZSTD, summary=False)

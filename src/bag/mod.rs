@@ -119,6 +119,17 @@ pub enum BagError {
         /// What is unsupported.
         what: String,
     },
+    /// A zstd frame of a compressed bag (a whole file in file mode, one payload in message
+    /// mode) does not decompress; what came before it was delivered.
+    #[error("{path}: corrupt zstd data ({what}): {reason}")]
+    Decompress {
+        /// The storage file.
+        path: PathBuf,
+        /// Where: the file, or the topic and log time of the message.
+        what: String,
+        /// The decoder's error.
+        reason: String,
+    },
     /// A file that is neither MCAP nor SQLite (by extension and magic bytes).
     #[error("{path}: not a bag file (expected .mcap or .db3 with MCAP or SQLite magic)")]
     NotABag {
@@ -333,6 +344,74 @@ impl ReadFilter {
     }
 }
 
+/// rosbag2's bag compression (`compression_mode` of `metadata.yaml`; the format is zstd).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum BagCompression {
+    /// Plain storage files.
+    #[default]
+    None,
+    /// Each storage file is one zstd stream (`bag_0.mcap.zstd`, `bag_0.db3.zstd`).
+    File,
+    /// Each message payload is one zstd frame inside plain storage files.
+    Message,
+}
+
+impl BagCompression {
+    /// The `compression_mode` value rosbag2 writes (`""`, `FILE`, `MESSAGE`).
+    pub fn mode_name(self) -> &'static str {
+        match self {
+            Self::None => "",
+            Self::File => "FILE",
+            Self::Message => "MESSAGE",
+        }
+    }
+
+    /// Reads `compression_mode` / `compression_format` (any case; only zstd is supported).
+    fn from_metadata(mode: &str, format: &str) -> std::result::Result<Self, String> {
+        let compression = match mode.to_ascii_lowercase().as_str() {
+            "" | "none" => return Ok(Self::None),
+            "file" => Self::File,
+            "message" => Self::Message,
+            other => return Err(format!("compression_mode `{other}` (file or message)")),
+        };
+        if format.eq_ignore_ascii_case("zstd") {
+            Ok(compression)
+        } else {
+            Err(format!(
+                "compression_format `{format}` (only zstd, as rosbag2 ships); decompress with \
+                 `ros2 bag convert` first"
+            ))
+        }
+    }
+}
+
+/// Decompresses a file-mode storage file into `dir`, keeping what decodes before a corrupt
+/// frame: the plain file's path and the decoder's error, if any.
+fn decompress_file(path: &Path, dir: &Path) -> Result<(PathBuf, Option<BagError>)> {
+    let io_err = |p: &Path| {
+        let p = p.to_path_buf();
+        move |source| BagError::Io { path: p, source }
+    };
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .map(|n| n.strip_suffix(".zstd").unwrap_or(n).to_owned())
+        .unwrap_or_else(|| "storage".to_owned());
+    let out_path = dir.join(name);
+    let input = std::fs::File::open(path).map_err(io_err(path))?;
+    let mut out = std::fs::File::create(&out_path).map_err(io_err(&out_path))?;
+    let mut decoder = zstd::stream::read::Decoder::new(input).map_err(io_err(path))?;
+    let error = match std::io::copy(&mut decoder, &mut out) {
+        Ok(_) => None,
+        Err(e) => Some(BagError::Decompress {
+            path: path.to_path_buf(),
+            what: "file-mode storage file".into(),
+            reason: e.to_string(),
+        }),
+    };
+    Ok((out_path, error))
+}
+
 /// A rosbag2 bag opened for reading.
 #[derive(Debug)]
 pub struct BagReader {
@@ -341,6 +420,11 @@ pub struct BagReader {
     files: Vec<PathBuf>,
     topics: Vec<Arc<TopicInfo>>,
     metadata: Option<BagMetadata>,
+    compression: BagCompression,
+    /// File mode: the decompressed storage files live here while the reader does.
+    scratch: Option<Arc<tempfile::TempDir>>,
+    /// File mode: per storage file, the error that cut its decompression short.
+    file_errors: Vec<Option<Arc<BagError>>>,
 }
 
 impl BagReader {
@@ -388,16 +472,13 @@ impl BagReader {
                 });
             }
         };
-        if !info.compression_mode.is_empty() {
-            return Err(BagError::Unsupported {
-                path: dir,
-                what: format!(
-                    "compression_mode `{}` ({}); decompress with `ros2 bag convert` first",
-                    info.compression_mode, info.compression_format
-                ),
-            });
-        }
-        let files: Vec<PathBuf> = info
+        let compression =
+            BagCompression::from_metadata(&info.compression_mode, &info.compression_format)
+                .map_err(|what| BagError::Unsupported {
+                    path: dir.clone(),
+                    what,
+                })?;
+        let mut files: Vec<PathBuf> = info
             .relative_file_paths
             .iter()
             .map(|f| dir.join(f))
@@ -412,6 +493,20 @@ impl BagReader {
                     ),
                 });
             }
+        }
+        let mut scratch = None;
+        let mut file_errors = vec![None; files.len()];
+        if compression == BagCompression::File {
+            let tmp = tempfile::tempdir().map_err(|source| BagError::Io {
+                path: std::env::temp_dir(),
+                source,
+            })?;
+            for (f, error) in files.iter_mut().zip(&mut file_errors) {
+                let (plain, e) = decompress_file(f, tmp.path())?;
+                *f = plain;
+                *error = e.map(Arc::new);
+            }
+            scratch = Some(Arc::new(tmp));
         }
         // Definitions are not in metadata.yaml: take them from the first storage file.
         let definitions: HashMap<String, String> = match files.first() {
@@ -443,6 +538,9 @@ impl BagReader {
             files,
             topics,
             metadata: Some(info),
+            compression,
+            scratch,
+            file_errors,
         })
     }
 
@@ -458,6 +556,9 @@ impl BagReader {
             storage,
             topics,
             metadata: None,
+            compression: BagCompression::None,
+            scratch: None,
+            file_errors: vec![None],
         })
     }
 
@@ -484,6 +585,11 @@ impl BagReader {
     /// The topic named `name`.
     pub fn topic(&self, name: &str) -> Option<&Arc<TopicInfo>> {
         self.topics.iter().find(|t| t.name == name)
+    }
+
+    /// The bag's rosbag2 compression.
+    pub fn compression(&self) -> BagCompression {
+        self.compression
     }
 
     /// Parsed `metadata.yaml`, when opened as a directory.
@@ -524,6 +630,10 @@ impl BagReader {
                 .collect(),
             warnings: Vec::new(),
             done: false,
+            compression: self.compression,
+            _scratch: self.scratch.clone(),
+            file_errors: self.file_errors.clone(),
+            pending_error: None,
         })
     }
 
@@ -546,6 +656,21 @@ impl BagReader {
             });
         }
         Ok(messages.map(|m| m.and_then(|m| Ok((m.log_time_ns, m.decode::<T>()?)))))
+    }
+}
+
+/// A fresh copy of a stored decompression error (errors are not `Clone`).
+fn copy_decompress_error(e: &BagError) -> BagError {
+    match e {
+        BagError::Decompress { path, what, reason } => BagError::Decompress {
+            path: path.clone(),
+            what: what.clone(),
+            reason: reason.clone(),
+        },
+        other => BagError::Unsupported {
+            path: PathBuf::new(),
+            what: other.to_string(),
+        },
     }
 }
 
@@ -617,6 +742,12 @@ pub struct Messages {
     known: HashMap<String, Arc<TopicInfo>>,
     warnings: Vec<String>,
     done: bool,
+    compression: BagCompression,
+    /// Keeps file mode's decompressed files alive while streaming.
+    _scratch: Option<Arc<tempfile::TempDir>>,
+    file_errors: Vec<Option<Arc<BagError>>>,
+    /// The decompression error of the file being streamed, given after its messages.
+    pending_error: Option<Arc<BagError>>,
 }
 
 impl std::fmt::Debug for Messages {
@@ -639,6 +770,7 @@ impl Messages {
 
     fn open_next(&mut self) -> Option<Result<()>> {
         let path = self.files.get(self.next_file)?.clone();
+        self.pending_error = self.file_errors.get(self.next_file).cloned().flatten();
         self.next_file += 1;
         let stream = match self.storage {
             StorageFormat::Mcap => mcap::McapMessages::open(&path, self.known.clone())
@@ -676,20 +808,51 @@ impl Iterator for Messages {
                 FileStream::Sqlite(s) => s.next(),
             };
             match item {
-                None => self.current = None,
+                None => {
+                    self.current = None;
+                    if let Some(e) = self.pending_error.take() {
+                        self.done = true;
+                        return Some(Err(copy_decompress_error(&e)));
+                    }
+                }
                 Some(Err(e)) => {
                     self.done = true;
+                    // A file cut short by a corrupt frame: its own error says why.
+                    if let Some(d) = self.pending_error.take() {
+                        return Some(Err(copy_decompress_error(&d)));
+                    }
                     return Some(Err(e));
                 }
                 Some(Ok(StreamItem::Truncated(warning))) => {
+                    self.current = None;
+                    // Cut short by a corrupt zstd frame (file mode): that is the error.
+                    if let Some(e) = self.pending_error.take() {
+                        self.done = true;
+                        return Some(Err(copy_decompress_error(&e)));
+                    }
                     tracing::warn!("{warning}");
                     self.warnings.push(warning);
-                    self.current = None;
                 }
-                Some(Ok(StreamItem::Message(m))) => {
+                Some(Ok(StreamItem::Message(mut m))) => {
                     if self.filter.accepts_topic(&m.topic)
                         && self.filter.accepts_time(m.log_time_ns)
                     {
+                        if self.compression == BagCompression::Message {
+                            match zstd::decode_all(m.data.as_slice()) {
+                                Ok(plain) => m.data = plain,
+                                Err(e) => {
+                                    self.done = true;
+                                    return Some(Err(BagError::Decompress {
+                                        path: self.files[self.next_file - 1].clone(),
+                                        what: format!(
+                                            "message-mode payload of {} at log time {} ns",
+                                            m.topic.name, m.log_time_ns
+                                        ),
+                                        reason: e.to_string(),
+                                    }));
+                                }
+                            }
+                        }
                         return Some(Ok(m));
                     }
                 }
@@ -742,6 +905,9 @@ pub struct WriterOptions {
     pub chunk_size_bytes: u64,
     /// Messages per sqlite3 transaction.
     pub sqlite_batch_messages: usize,
+    /// rosbag2's own compression (`ros2 bag record --compression-mode`, zstd): the storage
+    /// file compressed when the bag is finished, or every payload.
+    pub bag_compression: BagCompression,
 }
 
 impl Default for WriterOptions {
@@ -751,6 +917,7 @@ impl Default for WriterOptions {
             compression: McapCompression::Zstd,
             chunk_size_bytes: 1024 * 1024,
             sqlite_batch_messages: 256,
+            bag_compression: BagCompression::None,
         }
     }
 }
@@ -761,6 +928,14 @@ impl WriterOptions {
         Self {
             storage,
             ..Self::default()
+        }
+    }
+
+    /// These options with rosbag2's `compression`.
+    pub fn with_bag_compression(self, bag_compression: BagCompression) -> Self {
+        Self {
+            bag_compression,
+            ..self
         }
     }
 }
@@ -786,7 +961,11 @@ pub struct BagWriter {
     min_time: Option<u64>,
     max_time: u64,
     scratch: Vec<u8>,
+    bag_compression: BagCompression,
 }
+
+/// The zstd level rosbag2's compressor uses by default.
+const ZSTD_LEVEL: i32 = 1;
 
 impl BagWriter {
     /// Starts a bag at `path` (a directory that must not exist yet).
@@ -838,6 +1017,7 @@ impl BagWriter {
             min_time: None,
             max_time: 0,
             scratch: Vec::new(),
+            bag_compression: options.bag_compression,
         })
     }
 
@@ -890,6 +1070,16 @@ impl BagWriter {
             topic.0 < self.topics.len(),
             "TopicId from another BagWriter"
         );
+        let compressed;
+        let data = if self.bag_compression == BagCompression::Message {
+            compressed = zstd::encode_all(data, ZSTD_LEVEL).map_err(|source| BagError::Io {
+                path: self.partial_path.clone(),
+                source,
+            })?;
+            compressed.as_slice()
+        } else {
+            data
+        };
         match self.storage_mut() {
             StorageWriter::Mcap(w) => w.write(topic.0, log_time_ns, data)?,
             StorageWriter::Sqlite(w) => w.write(topic.0, log_time_ns, data)?,
@@ -968,11 +1158,15 @@ impl BagWriter {
                     message_count: t.count,
                 })
                 .collect(),
-            compression_format: String::new(),
-            compression_mode: String::new(),
-            relative_file_paths: vec![self.file_name.clone()],
+            compression_format: if self.bag_compression == BagCompression::None {
+                String::new()
+            } else {
+                "zstd".to_string()
+            },
+            compression_mode: self.bag_compression.mode_name().to_string(),
+            relative_file_paths: vec![self.stored_file_name()],
             files: Some(vec![FileInfo {
-                path: self.file_name.clone(),
+                path: self.stored_file_name(),
                 starting_time,
                 duration,
                 message_count: count,
@@ -980,6 +1174,37 @@ impl BagWriter {
             custom_data: None,
             ros_distro: Some("jazzy".to_string()),
         }
+    }
+
+    /// The storage file's name as listed in `metadata.yaml` (`.zstd` in file mode).
+    fn stored_file_name(&self) -> String {
+        if self.bag_compression == BagCompression::File {
+            format!("{}.zstd", self.file_name)
+        } else {
+            self.file_name.clone()
+        }
+    }
+
+    /// File mode: the finished storage file compressed into `<name>.zstd`, the plain one removed.
+    fn compress_storage_file(&self) -> Result<()> {
+        let plain = self.partial_path.join(&self.file_name);
+        let packed = self.partial_path.join(self.stored_file_name());
+        let io_err = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| BagError::Io { path, source }
+        };
+        let mut input = std::fs::File::open(&plain).map_err(io_err(&plain))?;
+        let out = std::fs::File::create(&packed).map_err(io_err(&packed))?;
+        let mut encoder =
+            zstd::stream::write::Encoder::new(out, ZSTD_LEVEL).map_err(io_err(&packed))?;
+        // A content checksum, so that a damaged file is a zstd error, not silently wrong bytes.
+        encoder.include_checksum(true).map_err(io_err(&packed))?;
+        std::io::copy(&mut input, &mut encoder).map_err(io_err(&packed))?;
+        encoder
+            .finish()
+            .and_then(|f| f.sync_all())
+            .map_err(io_err(&packed))?;
+        std::fs::remove_file(&plain).map_err(io_err(&plain))
     }
 
     /// Closes the storage file, writes `metadata.yaml` and moves the bag to its final path.
@@ -996,6 +1221,9 @@ impl BagWriter {
             Some(StorageWriter::Mcap(w)) => w.finish(&inner_yaml)?,
             Some(StorageWriter::Sqlite(w)) => w.finish(&inner_yaml)?,
             None => {}
+        }
+        if self.bag_compression == BagCompression::File {
+            self.compress_storage_file()?;
         }
         let meta_path = self.partial_path.join(METADATA_FILE);
         let file = MetadataFile {

@@ -31,6 +31,10 @@ pub struct CommonArgs {
     /// Storage plugin.
     #[arg(long, value_enum, default_value = "mcap")]
     pub storage: StorageFormat,
+    /// rosbag2 compression of the output bag, zstd (as `ros2 bag record --compression-mode`):
+    /// `file` compresses the storage file when the bag is finished, `message` every payload.
+    #[arg(long = "compression-mode", value_enum, default_value = "none")]
+    pub compression_mode: crate::bag::BagCompression,
     /// Stamp of the first frame, ns since the epoch.
     #[arg(long, default_value_t = 1_700_000_000_000_000_000)]
     pub start_ns: i64,
@@ -109,6 +113,7 @@ fn convert_frames(
     );
     let options = ConvertOptions {
         storage: common.storage,
+        bag_compression: common.compression_mode,
         start_ns: common.start_ns,
         period_ns: (1e9 / common.rate_hz).round() as i64,
         ..ConvertOptions::default()

@@ -56,6 +56,10 @@ pub struct ReplayArgs {
     /// Output storage plugin.
     #[arg(long, value_enum, default_value = "mcap")]
     pub storage: StorageFormat,
+    /// rosbag2 compression of the output bag, zstd (as `ros2 bag record --compression-mode`):
+    /// `file` compresses the storage file when the bag is finished, `message` every payload.
+    #[arg(long = "compression-mode", value_enum, default_value = "none")]
+    pub compression_mode: crate::bag::BagCompression,
     /// Replay at most this many images.
     #[arg(long)]
     pub limit: Option<usize>,
@@ -118,6 +122,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         markers: !args.no_markers,
         perturb,
         storage: args.storage,
+        bag_compression: args.compression_mode,
         limit: args.limit,
         ..ReplayOptions::default()
     };
@@ -202,6 +207,7 @@ fn run_realtime(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         drain: seconds("--drain", args.drain)?,
         limit: args.limit,
         storage: args.storage,
+        bag_compression: args.compression_mode,
         dds: DdsTarget {
             domain_id,
             localhost_only,

@@ -168,6 +168,8 @@ pub struct RealtimeOptions {
     pub limit: Option<usize>,
     /// Output storage plugin.
     pub storage: StorageFormat,
+    /// rosbag2 compression of the output bag (zstd, file or message mode).
+    pub bag_compression: crate::bag::BagCompression,
     /// The DDS domain.
     pub dds: DdsTarget,
 }
@@ -456,7 +458,10 @@ pub fn play_realtime(
         .transpose()?
         .map_or(0, |m| m.log_time_ns as i64);
 
-    let mut writer = BagWriter::create(output, WriterOptions::new(options.storage))?;
+    let mut writer = BagWriter::create(
+        output,
+        WriterOptions::new(options.storage).with_bag_compression(options.bag_compression),
+    )?;
     let mut topic_ids = Vec::new();
     for t in &options.record {
         topic_ids.push(writer.add_topic_spec(TopicSpec::for_type(&t.name, t.message_type))?);

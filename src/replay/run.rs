@@ -83,6 +83,8 @@ pub struct ReplayOptions {
     pub perturb: PerturbSpec,
     /// Output storage plugin.
     pub storage: StorageFormat,
+    /// rosbag2 compression of the output bag (zstd, file or message mode).
+    pub bag_compression: crate::bag::BagCompression,
     /// Detection topic.
     pub detections_topic: String,
     /// Marker topic.
@@ -101,6 +103,7 @@ impl Default for ReplayOptions {
             markers: true,
             perturb: PerturbSpec::None,
             storage: StorageFormat::Mcap,
+            bag_compression: crate::bag::BagCompression::None,
             detections_topic: crate::eval::bag::DETECTIONS_TOPIC.into(),
             markers_topic: "/markers".into(),
             limit: None,
@@ -201,7 +204,10 @@ pub fn replay(
         "camera_info",
         "--camera-info-topic",
     )?;
-    let mut writer = BagWriter::create(output, WriterOptions::new(options.storage))?;
+    let mut writer = BagWriter::create(
+        output,
+        WriterOptions::new(options.storage).with_bag_compression(options.bag_compression),
+    )?;
     let mut copies: std::collections::HashMap<String, TopicId> = Default::default();
     if options.copy_inputs {
         for t in reader.topics() {

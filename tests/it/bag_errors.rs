@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use bevheight::bag::{
-    BagError, BagReader, BagWriter, McapCompression, ReadFilter, StorageFormat, TopicSpec,
-    WriterOptions,
+    BagCompression, BagError, BagReader, BagWriter, McapCompression, ReadFilter, StorageFormat,
+    TopicSpec, WriterOptions,
 };
 use bevheight::msgs::cdr::CdrError;
 use bevheight::msgs::{MessageType, RosMessage, sensor_msgs, tf2_msgs};
@@ -508,4 +508,101 @@ fn count_in_chunk(bytes: &[u8], chunk: &mcap::records::ChunkIndex) -> usize {
             _ => 0,
         })
         .sum()
+}
+
+/// Reads every message until the first error: the messages, and the error.
+fn read_until_error(bag: &Path) -> (usize, Option<BagError>) {
+    let reader = BagReader::open(bag).expect("open");
+    let mut n = 0;
+    for m in reader.messages(&ReadFilter::default()).expect("messages") {
+        match m {
+            Ok(_) => n += 1,
+            Err(e) => return (n, Some(e)),
+        }
+    }
+    (n, None)
+}
+
+#[test]
+fn a_corrupt_message_mode_payload_is_named_after_the_messages_before_it() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bag = dir.path().join("bag");
+    let options =
+        WriterOptions::new(StorageFormat::Sqlite3).with_bag_compression(BagCompression::Message);
+    write_bag(&bag, options, 5, 16, 8);
+    assert_eq!(read_until_error(&bag).0, 10, "the intact bag reads whole");
+    // The fourth message (ordered by time) gets bytes that are no zstd frame.
+    let db = storage_file(&bag);
+    let conn = rusqlite::Connection::open(&db).expect("sqlite");
+    conn.execute(
+        "UPDATE messages SET data = x'00010203' WHERE id = \
+         (SELECT id FROM messages ORDER BY timestamp, id LIMIT 1 OFFSET 3)",
+        [],
+    )
+    .expect("corrupt one payload");
+    drop(conn);
+    let (n, e) = read_until_error(&bag);
+    assert_eq!(n, 3, "the three messages before it are delivered");
+    let e = e.expect("a named error");
+    let text = e.to_string();
+    assert!(
+        matches!(e, BagError::Decompress { .. }) && text.contains("message-mode payload of /tf"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_corrupt_file_mode_zstd_stream_keeps_the_messages_before_the_damage() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bag = dir.path().join("bag");
+    let options = WriterOptions {
+        chunk_size_bytes: 1,
+        ..one_message_per_chunk()
+    }
+    .with_bag_compression(BagCompression::File);
+    // Incompressible images (an LCG's bytes), so that the zstd stream has several blocks of
+    // 128 KiB and the damage falls in the last one: the blocks before it still decode.
+    let mut w = BagWriter::create(&bag, options).expect("create");
+    let topic = w.add_topic::<sensor_msgs::Image>("/image").expect("topic");
+    let mut state = 0x1234_5678_u32;
+    for i in 0..40u64 {
+        let data: Vec<u8> = (0..64 * 48 * 3)
+            .map(|_| {
+                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (state >> 24) as u8
+            })
+            .collect();
+        let msg = sensor_msgs::Image {
+            width: 64,
+            height: 48,
+            encoding: "rgb8".into(),
+            step: 64 * 3,
+            data,
+            ..Default::default()
+        };
+        w.write(topic, 1_000 + i, &msg).expect("write");
+    }
+    w.finish().expect("finish");
+    assert_eq!(read_until_error(&bag).0, 40);
+    let packed = std::fs::read_dir(&bag)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().ends_with(".mcap.zstd"))
+        .expect("a file-mode storage file");
+    let mut bytes = std::fs::read(&packed).expect("read");
+    let at = bytes.len() * 9 / 10;
+    for b in &mut bytes[at..at + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&packed, &bytes).expect("write");
+    let (n, e) = read_until_error(&bag);
+    assert!(
+        n > 0 && n < 40,
+        "the complete messages before the damage: {n}"
+    );
+    let text = e.expect("a named error").to_string();
+    assert!(
+        text.contains("corrupt zstd data (file-mode storage file)") && text.contains(".mcap.zstd"),
+        "{text}"
+    );
 }

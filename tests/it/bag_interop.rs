@@ -5,7 +5,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use bevheight::bag::{
-    BagMessage, BagReader, BagWriter, McapCompression, ReadFilter, StorageFormat, WriterOptions,
+    BagCompression, BagMessage, BagReader, BagWriter, McapCompression, ReadFilter, StorageFormat,
+    WriterOptions,
 };
 use bevheight::msgs::{
     MessageType, cdr_to_json, diagnostic_msgs, json_to_cdr, sensor_msgs, tf2_msgs, vision_msgs,
@@ -95,6 +96,10 @@ fn reads_bags_written_by_rosbags() {
         "rosbags_mcap",
         "rosbags_mcap_zstd",
         "rosbags_sqlite3",
+        "rosbags_sqlite3_file_zstd",
+        "rosbags_sqlite3_message_zstd",
+        "rosbags_mcap_file_zstd",
+        "rosbags_mcap_message_zstd",
         "rosbags_mcap/rosbags_mcap.mcap",
         "rosbags_sqlite3/rosbags_sqlite3.db3",
         "lz4_summary.mcap",
@@ -337,12 +342,40 @@ fn rosbags_and_mcap_read_bags_we_write() {
             "",
         ),
     ];
-    for (name, storage, compression, chunk_compression) in cases {
+    // rosbag2's own compression too, both modes and storages (`--compression-mode`).
+    let compressed = [
+        (
+            "ours_sqlite3_file",
+            StorageFormat::Sqlite3,
+            BagCompression::File,
+        ),
+        (
+            "ours_sqlite3_message",
+            StorageFormat::Sqlite3,
+            BagCompression::Message,
+        ),
+        ("ours_mcap_file", StorageFormat::Mcap, BagCompression::File),
+        (
+            "ours_mcap_message",
+            StorageFormat::Mcap,
+            BagCompression::Message,
+        ),
+    ];
+    let all_cases = cases
+        .into_iter()
+        .map(|(n, s, c, cc)| (n, s, c, cc, BagCompression::None))
+        .chain(
+            compressed
+                .into_iter()
+                .map(|(n, s, b)| (n, s, McapCompression::Zstd, "zstd", b)),
+        );
+    for (name, storage, compression, chunk_compression, bag_compression) in all_cases {
         let bag = dir.path().join(name);
         let options = WriterOptions {
             storage,
             compression,
             chunk_size_bytes: 4096, // several chunks
+            bag_compression,
             ..WriterOptions::default()
         };
         write_expected(&bag, options, &expected);
@@ -376,7 +409,26 @@ fn rosbags_and_mcap_read_bags_we_write() {
             assert_eq!(t["definition_format"], "MSG", "{name} {topic}");
         }
 
-        if storage == StorageFormat::Mcap {
+        if bag_compression != BagCompression::None {
+            let meta = std::fs::read_to_string(bag.join("metadata.yaml")).expect("metadata");
+            let mode = bag_compression.mode_name();
+            assert!(
+                meta.contains(&format!("compression_mode: {mode}"))
+                    && meta.contains("compression_format: zstd"),
+                "{name}: {meta}"
+            );
+            let plain = std::fs::read_dir(&bag)
+                .unwrap()
+                .filter_map(|e| e.ok()?.file_name().into_string().ok())
+                .any(|f| f.ends_with(".mcap") || f.ends_with(".db3"));
+            assert_eq!(
+                plain,
+                bag_compression == BagCompression::Message,
+                "{name}: storage files as the mode says"
+            );
+        }
+        // The mcap package reads the storage file itself: plain bags only.
+        if storage == StorageFormat::Mcap && bag_compression == BagCompression::None {
             let m = &digest["mcap"];
             assert_eq!(m["profile"], "ros2", "{name}");
             assert_eq!(m["has_summary"], true, "{name}");

@@ -72,6 +72,7 @@ fn round_trip_every_storage_and_compression() {
             compression,
             chunk_size_bytes: 2048,
             sqlite_batch_messages: 3,
+            ..WriterOptions::default()
         };
         write_bag(&path, options, 7, 16, 8);
         assert!(!dir.path().join(format!("{name}.partial")).exists());

@@ -125,6 +125,8 @@ pub struct DatasetFrame {
 pub struct ConvertOptions {
     /// Storage plugin of the bag.
     pub storage: StorageFormat,
+    /// rosbag2 compression of the output bag (zstd, file or message mode).
+    pub bag_compression: crate::bag::BagCompression,
     /// Stamp of frame 0, ns since the epoch.
     pub start_ns: i64,
     /// Stamp step between frames, ns.
@@ -141,6 +143,7 @@ impl Default for ConvertOptions {
     fn default() -> Self {
         Self {
             storage: StorageFormat::Mcap,
+            bag_compression: crate::bag::BagCompression::None,
             start_ns: 1_700_000_000_000_000_000,
             period_ns: 100_000_000,
             topics: BagTopics::default(),
@@ -271,7 +274,10 @@ pub fn write_bag(
     source: &Path,
     mut on_frame: impl FnMut(&DatasetFrame),
 ) -> Result<ConvertSummary> {
-    let mut writer = BagWriter::create(out, WriterOptions::new(options.storage))?;
+    let mut writer = BagWriter::create(
+        out,
+        WriterOptions::new(options.storage).with_bag_compression(options.bag_compression),
+    )?;
     let t = &options.topics;
     let tf_topic = writer.add_topic::<TFMessage>(&t.tf_static)?;
     let info_topic = writer.add_topic::<CameraInfo>(&t.camera_info)?;
