@@ -107,6 +107,22 @@ impl ReplayArgs {
     }
 }
 
+/// A flag SIGINT and SIGTERM set, so that replay finishes its bag (metadata written, every
+/// message so far readable) instead of dying mid-write; a second signal ends the process.
+fn stop_on_signal() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        // Registered first: when the flag is already set, the second signal exits (code 1).
+        signal_hook::flag::register_conditional_shutdown(signal, 1, std::sync::Arc::clone(&flag))?;
+        signal_hook::flag::register(signal, std::sync::Arc::clone(&flag))?;
+    }
+    Ok(flag)
+}
+
+/// The exit code of a replay that a signal stopped (128 + SIGINT, as shells report it).
+const INTERRUPTED: u8 = 130;
+
 /// Runs `bevheight replay`.
 pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     if args.realtime {
@@ -124,6 +140,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         storage: args.storage,
         bag_compression: args.compression_mode,
         limit: args.limit,
+        stop: Some(stop_on_signal()?),
         ..ReplayOptions::default()
     };
     // The bar's length: the image topic's message count, where the bag says.
@@ -166,6 +183,17 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         "wrote {}",
         args.out.display()
     );
+    if options
+        .stop
+        .as_ref()
+        .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
+    {
+        println!(
+            "interrupted: {} wrote {n} frames, a complete bag up to there",
+            args.out.display()
+        );
+        return Ok(ExitCode::from(INTERRUPTED));
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -208,6 +236,7 @@ fn run_realtime(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         limit: args.limit,
         storage: args.storage,
         bag_compression: args.compression_mode,
+        stop: Some(stop_on_signal()?),
         dds: DdsTarget {
             domain_id,
             localhost_only,
@@ -239,6 +268,10 @@ fn run_realtime(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     }
     if summary.undecodable > 0 {
         println!("not played: {} undecodable messages", summary.undecodable);
+    }
+    if summary.interrupted {
+        println!("interrupted: the recorded bag is complete up to there");
+        return Ok(ExitCode::from(INTERRUPTED));
     }
     Ok(ExitCode::SUCCESS)
 }

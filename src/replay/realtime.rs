@@ -146,7 +146,7 @@ impl RecordTopic {
 }
 
 /// Options of [`play_realtime`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct RealtimeOptions {
     /// Playback speed: 1 = as recorded, 0.5 = half speed.
     pub rate: f64,
@@ -166,6 +166,9 @@ pub struct RealtimeOptions {
     pub drain: Duration,
     /// Stop playing after this many images.
     pub limit: Option<usize>,
+    /// Set from outside (SIGINT / SIGTERM) to stop playing; what was recorded is finished as a
+    /// valid bag.
+    pub stop: Option<Arc<AtomicBool>>,
     /// Output storage plugin.
     pub storage: StorageFormat,
     /// rosbag2 compression of the output bag (zstd, file or message mode).
@@ -191,6 +194,8 @@ pub struct RealtimeSummary {
     pub images: u64,
     /// Wall time of the playback, seconds (waiting for the node and draining excluded).
     pub playback_s: f64,
+    /// Stopped by [`RealtimeOptions::stop`] before the end of the bag.
+    pub interrupted: bool,
 }
 
 /// Runs `$body` with `$t` the generated type named `$name` (one of the types the player
@@ -670,7 +675,14 @@ fn wait_then_play(
         let cap = Instant::now() + options.drain + Duration::from_secs(30);
         loop {
             let last = arrivals.primary_last_ms.load(Ordering::SeqCst).max(end_ms);
-            if epoch.elapsed().as_millis() as u64 >= last + drain_ms || Instant::now() >= cap {
+            let stopped = options
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(Ordering::SeqCst));
+            if stopped
+                || epoch.elapsed().as_millis() as u64 >= last + drain_ms
+                || Instant::now() >= cap
+            {
                 break;
             }
             std::thread::sleep(Duration::from_millis(20));
@@ -735,8 +747,19 @@ fn play(
     progress: &mut impl FnMut(u64),
 ) -> Result<(), RealtimeError> {
     let t0 = *clock.start.get().expect("the clock starts before playback");
+    let stopped = || {
+        options
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::SeqCst))
+    };
     for m in reader.messages(&ReadFilter::default())? {
         let m = m?;
+        if stopped() {
+            warn!("interrupted: recording stops, the bag is finished up to here");
+            summary.interrupted = true;
+            break;
+        }
         let Some(outlet) = outlets.get(&m.topic.name) else {
             continue;
         };
@@ -746,9 +769,18 @@ fn play(
         }
         let offset_ns = (m.log_time_ns as i64 - clock.origin_ns).max(0) as f64 / options.rate;
         let due = t0 + Duration::from_nanos(offset_ns as u64);
-        let now = Instant::now();
-        if due > now {
-            std::thread::sleep(due - now);
+        // Sleep in slices, so that an interrupt is seen while waiting for a late message.
+        while !stopped() {
+            let now = Instant::now();
+            if due <= now {
+                break;
+            }
+            std::thread::sleep((due - now).min(Duration::from_millis(50)));
+        }
+        if stopped() {
+            warn!("interrupted: recording stops, the bag is finished up to here");
+            summary.interrupted = true;
+            break;
         }
         if let Err(e) = outlet.publish(&m.data) {
             warn!(

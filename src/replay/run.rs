@@ -67,7 +67,7 @@ pub enum ReplayError {
 }
 
 /// Options of [`replay`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ReplayOptions {
     /// Image topic (`sensor_msgs/Image` or `CompressedImage`); `None`: the bag's only one.
     pub image_topic: Option<String>,
@@ -81,6 +81,9 @@ pub struct ReplayOptions {
     pub markers: bool,
     /// Robustness-protocol perturbation.
     pub perturb: PerturbSpec,
+    /// Set from outside (SIGINT / SIGTERM) to stop after the frame in progress; the bag is then
+    /// finished as usual, so it is valid up to there.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     /// Output storage plugin.
     pub storage: StorageFormat,
     /// rosbag2 compression of the output bag (zstd, file or message mode).
@@ -104,6 +107,7 @@ impl Default for ReplayOptions {
             perturb: PerturbSpec::None,
             storage: StorageFormat::Mcap,
             bag_compression: crate::bag::BagCompression::None,
+            stop: None,
             detections_topic: crate::eval::bag::DETECTIONS_TOPIC.into(),
             markers_topic: "/markers".into(),
             limit: None,
@@ -229,6 +233,17 @@ pub fn replay(
     let mut index = 0u64;
     for msg in reader.messages(&ReadFilter::default())? {
         if options.limit.is_some_and(|n| frames.len() >= n) {
+            break;
+        }
+        if options
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
+        {
+            tracing::warn!(
+                "interrupted after {} frames: finishing the bag up to here",
+                frames.len()
+            );
             break;
         }
         let msg = msg?;

@@ -28,6 +28,7 @@ mod parity_plus;
 mod plus_torch;
 mod py;
 mod replay_bag;
+mod replay_interrupt;
 mod replay_realtime;
 mod resnet_bottleneck;
 mod ros_node;
