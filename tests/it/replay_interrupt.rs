@@ -19,7 +19,7 @@ fn replay_interrupted_by_sigint_leaves_a_valid_bag() {
     let input = convert_fixture(&root, &dir.path().join("in"), StorageFormat::Mcap);
     let out = dir.path().join("out");
     let partial = dir.path().join("out.partial");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+    let child = Command::new(env!("CARGO_BIN_EXE_bevheight"))
         .arg("replay")
         .arg(&input)
         .arg("-o")
