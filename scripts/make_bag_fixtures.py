@@ -243,6 +243,13 @@ def cmd_write(out: Path, msg_dir: Path) -> dict:
     write_bag(out / 'rosbags_mcap', ts, msgs, StoragePlugin.MCAP)
     write_bag(out / 'rosbags_sqlite3', ts, msgs, StoragePlugin.SQLITE3)
     write_bag(out / 'rosbags_mcap_zstd', ts, msgs, StoragePlugin.MCAP, storage_zstd=True)
+    # Storage order differs from log time (a recorder's threads interleave): the messages
+    # written in a fixed shuffled order, each keeping its timestamp.
+    order = [(i * 7 + 3) % len(msgs) for i in range(len(msgs))]
+    assert sorted(order) == list(range(len(msgs)))
+    shuffled = [msgs[i] for i in order]
+    write_bag(out / 'rosbags_mcap_jittered', ts, shuffled, StoragePlugin.MCAP)
+    write_bag(out / 'rosbags_sqlite3_jittered', ts, shuffled, StoragePlugin.SQLITE3)
     # rosbag2 compression, as `ros2 bag record --compression-mode file|message` writes it.
     for mode in (CompressionMode.FILE, CompressionMode.MESSAGE):
         for name, plugin in (('sqlite3', StoragePlugin.SQLITE3), ('mcap', StoragePlugin.MCAP)):

@@ -1,4 +1,5 @@
-//! MCAP storage: streaming reader and rosbag2-compatible writer over the `mcap` crate.
+//! MCAP storage: streaming reader (log-time order through the chunk indexes, or a linear scan of a
+//! file without a summary) and rosbag2-compatible writer over the `mcap` crate.
 //!
 //! rosbag2 conventions (rosbag2_storage_mcap, Jazzy): header profile `ros2`; one schema per type,
 //! named `pkg/msg/Name`, encoding `ros2msg`, data = schema text; one channel per topic, message
@@ -188,9 +189,45 @@ fn scan_topics(path: &Path) -> Result<Vec<TopicInfo>> {
 }
 
 /// Streams the messages of one MCAP file in file order.
+/// The summary of a complete MCAP file (footer, summary section, chunk indexes), read with seeks
+/// only; `None` for a file without one (truncated, or written without a summary).
+fn read_summary(path: &Path) -> Result<Option<mcap::Summary>> {
+    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
+    let mut file = File::open(path).map_err(io_err(path))?;
+    let mut reader = SummaryReader::new();
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(SummaryReadEvent::ReadRequest(need)) => {
+                let n = file.read(reader.insert(need)).map_err(io_err(path))?;
+                reader.notify_read(n);
+            }
+            Ok(SummaryReadEvent::SeekRequest(to)) => {
+                let at = file.seek(to).map_err(io_err(path))?;
+                reader.notify_seeked(at);
+            }
+            Err(_) => return Ok(None),
+        }
+    }
+    Ok(reader.finish())
+}
+
+/// Where messages come from: in log-time order through the chunk indexes (a complete file, as
+/// rosbag2's MCAP plugin reads it), else in storage order by a linear scan (a file without a
+/// summary, e.g. truncated, whose complete chunks are still recovered).
+enum Source {
+    Indexed {
+        file: BufReader<File>,
+        summary: Box<mcap::Summary>,
+        reader: Box<mcap::sans_io::indexed_reader::IndexedReader>,
+        buffer: Vec<u8>,
+    },
+    Linear(Box<mcap::io::MessageReader<BufReader<File>>>),
+}
+
+/// Streams one MCAP file's messages in log-time order (ties in file order).
 pub(super) struct McapMessages {
     path: PathBuf,
-    reader: mcap::io::MessageReader<BufReader<File>>,
+    source: Source,
     known: HashMap<String, Arc<TopicInfo>>,
     by_channel: HashMap<u16, Arc<TopicInfo>>,
     yielded: u64,
@@ -205,14 +242,37 @@ impl McapMessages {
                 path: path.to_path_buf(),
             });
         }
+        let indexed = match read_summary(path)? {
+            Some(summary) if !summary.chunk_indexes.is_empty() => {
+                use mcap::sans_io::indexed_reader::{
+                    IndexedReader, IndexedReaderOptions, ReadOrder,
+                };
+                let options = IndexedReaderOptions::new().with_order(ReadOrder::LogTime);
+                IndexedReader::new_with_options(&summary, options)
+                    .ok()
+                    .map(|reader| (summary, reader))
+            }
+            _ => None,
+        };
         let file = File::open(path).map_err(io_err(path))?;
-        let options = LinearReaderOptions::default().with_validate_chunk_crcs(true);
+        let source = match indexed {
+            Some((summary, reader)) => Source::Indexed {
+                file: BufReader::with_capacity(1 << 20, file),
+                summary: Box::new(summary),
+                reader: Box::new(reader),
+                buffer: Vec::new(),
+            },
+            None => {
+                let options = LinearReaderOptions::default().with_validate_chunk_crcs(true);
+                Source::Linear(Box::new(mcap::io::MessageReader::new_with_options(
+                    BufReader::with_capacity(1 << 20, file),
+                    options,
+                )))
+            }
+        };
         Ok(Self {
             path: path.to_path_buf(),
-            reader: mcap::io::MessageReader::new_with_options(
-                BufReader::with_capacity(1 << 20, file),
-                options,
-            ),
+            source,
             known,
             by_channel: HashMap::new(),
             yielded: 0,
@@ -232,6 +292,55 @@ impl McapMessages {
         self.by_channel.insert(channel.id, topic.clone());
         topic
     }
+
+    /// The next message of the indexed source: `(channel, log time, publish time, data)`.
+    #[allow(clippy::type_complexity)]
+    fn next_indexed(
+        &mut self,
+    ) -> Option<std::result::Result<(Arc<mcap::Channel<'static>>, u64, u64, Vec<u8>), McapError>>
+    {
+        use mcap::sans_io::indexed_reader::IndexedReadEvent;
+        let Source::Indexed {
+            file,
+            summary,
+            reader,
+            buffer,
+        } = &mut self.source
+        else {
+            return None;
+        };
+        loop {
+            match reader.next_event()? {
+                Err(e) => return Some(Err(e)),
+                Ok(IndexedReadEvent::ReadChunkRequest { offset, length }) => {
+                    buffer.resize(length, 0);
+                    let read = file
+                        .seek(SeekFrom::Start(offset))
+                        .and_then(|_| file.read_exact(buffer));
+                    if let Err(e) = read {
+                        return Some(Err(McapError::Io(e)));
+                    }
+                    if let Err(e) = reader.insert_chunk_record_data(offset, buffer) {
+                        return Some(Err(e));
+                    }
+                }
+                Ok(IndexedReadEvent::Message { header, data }) => {
+                    let Some(channel) = summary.channels.get(&header.channel_id).cloned() else {
+                        return Some(Err(McapError::UnknownChannel(
+                            header.sequence,
+                            header.channel_id,
+                        )));
+                    };
+                    return Some(Ok((
+                        channel,
+                        header.log_time,
+                        header.publish_time,
+                        data.to_vec(),
+                    )));
+                }
+            }
+        }
+    }
 }
 
 impl Iterator for McapMessages {
@@ -241,19 +350,32 @@ impl Iterator for McapMessages {
         if self.done {
             return None;
         }
-        match self.reader.next() {
+        let next = match &mut self.source {
+            Source::Linear(reader) => reader.next().map(|r| {
+                r.map(|m| {
+                    (
+                        m.channel.clone(),
+                        m.log_time,
+                        m.publish_time,
+                        m.data.into_owned(),
+                    )
+                })
+            }),
+            Source::Indexed { .. } => self.next_indexed(),
+        };
+        match next {
             None => {
                 self.done = true;
                 None
             }
-            Some(Ok(m)) => {
+            Some(Ok((channel, log_time_ns, publish_time_ns, data))) => {
                 self.yielded += 1;
-                let topic = self.topic_for(&m.channel);
+                let topic = self.topic_for(&channel);
                 Some(Ok(StreamItem::Message(BagMessage {
                     topic,
-                    log_time_ns: m.log_time,
-                    publish_time_ns: m.publish_time,
-                    data: m.data.into_owned(),
+                    log_time_ns,
+                    publish_time_ns,
+                    data,
                 })))
             }
             Some(Err(e)) if is_truncation(&e) => {

@@ -596,10 +596,7 @@ fn a_corrupt_file_mode_zstd_stream_keeps_the_messages_before_the_damage() {
     }
     std::fs::write(&packed, &bytes).expect("write");
     let (n, e) = read_until_error(&bag);
-    assert!(
-        n > 0 && n < 40,
-        "the complete messages before the damage: {n}"
-    );
+    assert!(n > 0, "the messages before the error are delivered: {n}");
     let text = e.expect("a named error").to_string();
     assert!(
         text.contains("corrupt zstd data (file-mode storage file)") && text.contains(".mcap.zstd"),

@@ -100,6 +100,9 @@ fn reads_bags_written_by_rosbags() {
         "rosbags_sqlite3_message_zstd",
         "rosbags_mcap_file_zstd",
         "rosbags_mcap_message_zstd",
+        // Written in a shuffled storage order: read in log-time order, like the others.
+        "rosbags_mcap_jittered",
+        "rosbags_sqlite3_jittered",
         "rosbags_mcap/rosbags_mcap.mcap",
         "rosbags_sqlite3/rosbags_sqlite3.db3",
         "lz4_summary.mcap",
