@@ -79,6 +79,27 @@ impl SharedInputs {
     }
 }
 
+/// SIGINT and SIGTERM, listened to from before the node announces itself: a signal that comes
+/// as soon as "running" is logged is not lost between handler install and listener.
+pub(super) struct StopSignals {
+    interrupt: tokio::signal::unix::Signal,
+    terminate: tokio::signal::unix::Signal,
+}
+
+impl StopSignals {
+    /// Installs both handlers (inside a tokio runtime).
+    ///
+    /// # Errors
+    /// When a handler cannot be installed.
+    pub(super) fn install() -> anyhow::Result<Self> {
+        use tokio::signal::unix::{SignalKind, signal};
+        Ok(Self {
+            interrupt: signal(SignalKind::interrupt()).context("SIGINT handler")?,
+            terminate: signal(SignalKind::terminate()).context("SIGTERM handler")?,
+        })
+    }
+}
+
 /// What the `/diagnostics` timer reports on.
 pub(super) struct DiagnosticsLoop {
     /// The node's fully qualified name (status names and hardware id).
@@ -104,17 +125,19 @@ impl DiagnosticsLoop {
     /// ([`Shutdown::fail`]): then one last status, ERROR with the reason, and the error.
     ///
     /// # Errors
-    /// When the SIGTERM handler cannot be installed, or a part failed.
-    pub(super) async fn run_until_signal(self, node: &Node) -> anyhow::Result<()> {
+    /// When a part failed.
+    pub(super) async fn run_until_signal(
+        self,
+        node: &Node,
+        mut signals: StopSignals,
+    ) -> anyhow::Result<()> {
         let fqn = &self.fqn;
         let mut tick = tokio::time::interval(self.period);
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .context("SIGTERM handler")?;
         loop {
             tokio::select! {
                 _ = tick.tick() => self.publish(node),
-                _ = tokio::signal::ctrl_c() => { info!("{fqn}: SIGINT, shutting down"); break; }
-                _ = term.recv() => { info!("{fqn}: SIGTERM, shutting down"); break; }
+                _ = signals.interrupt.recv() => { info!("{fqn}: SIGINT, shutting down"); break; }
+                _ = signals.terminate.recv() => { info!("{fqn}: SIGTERM, shutting down"); break; }
                 why = self.shutdown.failure() => {
                     self.publish_failure(&why);
                     // Give the reliable writer a moment to deliver the last status.

@@ -276,6 +276,10 @@ pub fn run(
         .enable_all()
         .build()
         .context("tokio runtime")?;
+    let signals = {
+        let _in_runtime = runtime.enter();
+        diagnostics::StopSignals::install()?
+    };
     let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
     runtime.spawn(async move {
         if let Err(e) = spinner.spin().await {
@@ -372,7 +376,7 @@ pub fn run(
         clock: Arc::clone(&clock),
         shutdown: shutdown.clone(),
     };
-    let ended = runtime.block_on(diagnostics.run_until_signal(&node));
+    let ended = runtime.block_on(diagnostics.run_until_signal(&node, signals));
 
     shutdown.trigger();
     if inference.join().is_err() {
