@@ -127,7 +127,17 @@ fn the_bash_launcher_starts_the_node_with_the_launch_files_ros_args() {
         .args(["-TERM", &node.id().to_string()])
         .status()
         .unwrap();
-    let status = node.wait().unwrap();
+    let t1 = Instant::now();
+    let status = loop {
+        if let Some(status) = node.try_wait().unwrap() {
+            break status;
+        }
+        if t1.elapsed() > Duration::from_secs(15) {
+            let _ = node.kill();
+            panic!("the node did not stop within 15 s of SIGTERM:\n{log}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
     while let Ok(l) = rx.recv_timeout(Duration::from_millis(500)) {
         log = l;
     }
