@@ -385,9 +385,27 @@ impl BagCompression {
     }
 }
 
+/// A file-mode storage file whose zstd stream did not decompress whole.
+#[derive(Debug, Clone)]
+struct FileDamage {
+    path: PathBuf,
+    reason: String,
+}
+
+impl FileDamage {
+    /// The error streaming reports after the file's messages.
+    fn error(&self) -> BagError {
+        BagError::Decompress {
+            path: self.path.clone(),
+            what: "file-mode storage file".into(),
+            reason: self.reason.clone(),
+        }
+    }
+}
+
 /// Decompresses a file-mode storage file into `dir`, keeping what decodes before a corrupt
-/// frame: the plain file's path and the decoder's error, if any.
-fn decompress_file(path: &Path, dir: &Path) -> Result<(PathBuf, Option<BagError>)> {
+/// frame: the plain file's path and the damage, if any.
+fn decompress_file(path: &Path, dir: &Path) -> Result<(PathBuf, Option<FileDamage>)> {
     let io_err = |p: &Path| {
         let p = p.to_path_buf();
         move |source| BagError::Io { path: p, source }
@@ -403,9 +421,8 @@ fn decompress_file(path: &Path, dir: &Path) -> Result<(PathBuf, Option<BagError>
     let mut decoder = zstd::stream::read::Decoder::new(input).map_err(io_err(path))?;
     let error = match std::io::copy(&mut decoder, &mut out) {
         Ok(_) => None,
-        Err(e) => Some(BagError::Decompress {
+        Err(e) => Some(FileDamage {
             path: path.to_path_buf(),
-            what: "file-mode storage file".into(),
             reason: e.to_string(),
         }),
     };
@@ -424,7 +441,7 @@ pub struct BagReader {
     /// File mode: the decompressed storage files live here while the reader does.
     scratch: Option<Arc<tempfile::TempDir>>,
     /// File mode: per storage file, the error that cut its decompression short.
-    file_errors: Vec<Option<Arc<BagError>>>,
+    file_errors: Vec<Option<FileDamage>>,
 }
 
 impl BagReader {
@@ -504,7 +521,7 @@ impl BagReader {
             for (f, error) in files.iter_mut().zip(&mut file_errors) {
                 let (plain, e) = decompress_file(f, tmp.path())?;
                 *f = plain;
-                *error = e.map(Arc::new);
+                *error = e;
             }
             scratch = Some(Arc::new(tmp));
         }
@@ -659,21 +676,6 @@ impl BagReader {
     }
 }
 
-/// A fresh copy of a stored decompression error (errors are not `Clone`).
-fn copy_decompress_error(e: &BagError) -> BagError {
-    match e {
-        BagError::Decompress { path, what, reason } => BagError::Decompress {
-            path: path.clone(),
-            what: what.clone(),
-            reason: reason.clone(),
-        },
-        other => BagError::Unsupported {
-            path: PathBuf::new(),
-            what: other.to_string(),
-        },
-    }
-}
-
 /// Reads the topic table of one storage file.
 fn storage_topics(storage: StorageFormat, path: &Path) -> Result<Vec<TopicInfo>> {
     match storage {
@@ -745,9 +747,9 @@ pub struct Messages {
     compression: BagCompression,
     /// Keeps file mode's decompressed files alive while streaming.
     _scratch: Option<Arc<tempfile::TempDir>>,
-    file_errors: Vec<Option<Arc<BagError>>>,
+    file_errors: Vec<Option<FileDamage>>,
     /// The decompression error of the file being streamed, given after its messages.
-    pending_error: Option<Arc<BagError>>,
+    pending_error: Option<FileDamage>,
 }
 
 impl std::fmt::Debug for Messages {
@@ -812,14 +814,14 @@ impl Iterator for Messages {
                     self.current = None;
                     if let Some(e) = self.pending_error.take() {
                         self.done = true;
-                        return Some(Err(copy_decompress_error(&e)));
+                        return Some(Err(e.error()));
                     }
                 }
                 Some(Err(e)) => {
                     self.done = true;
                     // A file cut short by a corrupt frame: its own error says why.
                     if let Some(d) = self.pending_error.take() {
-                        return Some(Err(copy_decompress_error(&d)));
+                        return Some(Err(d.error()));
                     }
                     return Some(Err(e));
                 }
@@ -828,7 +830,7 @@ impl Iterator for Messages {
                     // Cut short by a corrupt zstd frame (file mode): that is the error.
                     if let Some(e) = self.pending_error.take() {
                         self.done = true;
-                        return Some(Err(copy_decompress_error(&e)));
+                        return Some(Err(e.error()));
                     }
                     tracing::warn!("{warning}");
                     self.warnings.push(warning);
