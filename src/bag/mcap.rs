@@ -166,10 +166,25 @@ fn merge_same_topic(topics: Vec<TopicInfo>) -> Vec<TopicInfo> {
     out
 }
 
+/// The longest record (or decompressed chunk) accepted in a file of `file_len` bytes: four
+/// times the file, at least 64 MiB. The `mcap` readers allocate a record's declared length
+/// before reading it, so without a limit a few corrupt bytes make a 10 KB file ask for
+/// gigabytes (found by `bench fuzz --target bag.mcap`). A chunk may decompress to more than
+/// its file holds, hence the factor; a real chunk is about 1 MiB, one raw 4K frame 25 MB.
+pub fn record_length_limit(file_len: u64) -> usize {
+    usize::try_from(file_len.saturating_mul(4))
+        .unwrap_or(usize::MAX)
+        .max(64 << 20)
+}
+
 /// Reads the whole file once to list channels and count messages.
 fn scan_topics(path: &Path) -> Result<Vec<TopicInfo>> {
     let file = File::open(path).map_err(io_err(path))?;
-    let mut reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file));
+    let len = file.metadata().map_err(io_err(path))?.len();
+    let mut reader = mcap::io::MessageReader::new_with_options(
+        BufReader::with_capacity(1 << 20, file),
+        LinearReaderOptions::default().with_record_length_limit(record_length_limit(len)),
+    );
     let mut channels: Vec<(Arc<mcap::Channel<'static>>, u64)> = Vec::new();
     for message in reader.by_ref() {
         match message {
@@ -192,9 +207,15 @@ fn scan_topics(path: &Path) -> Result<Vec<TopicInfo>> {
 /// The summary of a complete MCAP file (footer, summary section, chunk indexes), read with seeks
 /// only; `None` for a file without one (truncated, or written without a summary).
 fn read_summary(path: &Path) -> Result<Option<mcap::Summary>> {
+    use mcap::sans_io::summary_reader::SummaryReaderOptions;
     use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
     let mut file = File::open(path).map_err(io_err(path))?;
-    let mut reader = SummaryReader::new();
+    let len = file.metadata().map_err(io_err(path))?.len();
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(len)
+            .with_record_length_limit(record_length_limit(len)),
+    );
     while let Some(event) = reader.next_event() {
         match event {
             Ok(SummaryReadEvent::ReadRequest(need)) => {
@@ -247,7 +268,9 @@ impl McapMessages {
                 use mcap::sans_io::indexed_reader::{
                     IndexedReader, IndexedReaderOptions, ReadOrder,
                 };
-                let options = IndexedReaderOptions::new().with_order(ReadOrder::LogTime);
+                let options = IndexedReaderOptions::new()
+                    .with_order(ReadOrder::LogTime)
+                    .with_record_length_limit(record_length_limit(len));
                 IndexedReader::new_with_options(&summary, options)
                     .ok()
                     .map(|reader| (summary, reader))
@@ -263,7 +286,9 @@ impl McapMessages {
                 buffer: Vec::new(),
             },
             None => {
-                let options = LinearReaderOptions::default().with_validate_chunk_crcs(true);
+                let options = LinearReaderOptions::default()
+                    .with_validate_chunk_crcs(true)
+                    .with_record_length_limit(record_length_limit(len));
                 Source::Linear(Box::new(mcap::io::MessageReader::new_with_options(
                     BufReader::with_capacity(1 << 20, file),
                     options,

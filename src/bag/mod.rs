@@ -33,6 +33,7 @@
 #![deny(missing_docs)]
 
 mod mcap;
+pub use mcap::record_length_limit;
 pub mod metadata;
 mod sqlite3;
 

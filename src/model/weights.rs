@@ -492,8 +492,13 @@ fn safetensors_keys(path: &Path) -> Result<Vec<String>, String> {
     let mut len = [0u8; 8];
     f.read_exact(&mut len).map_err(|e| e.to_string())?;
     let n = u64::from_le_bytes(len);
-    if n > 100_000_000 {
-        return Err(format!("safetensors header of {n} bytes"));
+    // A header cannot be longer than the file that holds it; checked before allocating (a
+    // corrupt length allocated 64 MiB for a 300-byte file, found by `bench fuzz`).
+    let file_len = f.metadata().map_err(|e| e.to_string())?.len();
+    if n > 100_000_000 || n > file_len.saturating_sub(8) {
+        return Err(format!(
+            "safetensors header of {n} bytes in a file of {file_len} bytes"
+        ));
     }
     let mut header = vec![0u8; n as usize];
     f.read_exact(&mut header).map_err(|e| e.to_string())?;
