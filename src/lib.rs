@@ -10,6 +10,7 @@ pub mod data;
 pub mod detector;
 pub mod eval;
 pub mod frame;
+pub mod fuzz;
 pub mod geometry;
 pub mod live;
 pub mod model;

@@ -93,6 +93,13 @@ pub enum BenchCommand {
     /// The node with the embedded model under a 1080p camera stream and pose changes, from an
     /// rclpy peer: published fraction and stamp-to-detection latency.
     RosNode(super::bench_ros::RosNodeArgs),
+    /// The node under a long 1080p JPEG stream with a flapping pose parameter: resident
+    /// memory, open descriptors, latency and every input accounted for, per minute.
+    Soak(super::bench_soak::SoakArgs),
+    /// Fuzz harnesses over every parser of outside bytes (CDR inputs, calibration and
+    /// parameter files, bag readers, weight loaders): cases, typed rejections, panics, hangs
+    /// and peak allocation per target.
+    Fuzz(super::bench_fuzz::FuzzArgs),
     /// Per-frame detector time of the embedded model in one pass and with test-time views.
     Detect(super::bench_detect::DetectBenchArgs),
     /// The frame path at 1080p: decode (raw bgr8 / rgb8, JPEG), resize to the network input,
@@ -153,6 +160,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         } => super::bench_bag::run(size_mb, repetitions, dir, keep),
         BenchCommand::RosIngest(args) => super::bench_ros::run(&args),
         BenchCommand::RosNode(args) => super::bench_ros::run_node(&args),
+        BenchCommand::Soak(args) => super::bench_soak::run(&args),
+        BenchCommand::Fuzz(args) => super::bench_fuzz::run(&args),
         BenchCommand::Detect(args) => super::bench_detect::run(&args),
         BenchCommand::Frame(args) => super::bench_frame::run(&args),
         BenchCommand::TrainStep {

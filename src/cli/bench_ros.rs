@@ -59,15 +59,15 @@ struct Case {
 
 /// The peer's inputs written once: the frame raw and as JPEG, the calibration's pose and K,
 /// and a node params file for `model_params` (the `model:` mapping).
-struct Setup {
-    dir: PathBuf,
+pub(super) struct Setup {
+    pub(super) dir: PathBuf,
     width: u32,
     height: u32,
     base_spec: serde_json::Value,
 }
 
 impl Setup {
-    fn new(
+    pub(super) fn new(
         image: &std::path::Path,
         calib_path: &std::path::Path,
         model_params: &str,
@@ -112,7 +112,7 @@ impl Setup {
     }
 
     /// The base spec with `extra`'s keys added.
-    fn spec(&self, extra: serde_json::Value) -> serde_json::Value {
+    pub(super) fn spec(&self, extra: serde_json::Value) -> serde_json::Value {
         let mut spec = self.base_spec.clone();
         if let (Some(base), Some(extra)) = (spec.as_object_mut(), extra.as_object()) {
             base.extend(extra.clone());
@@ -313,7 +313,7 @@ pub fn run_node(args: &RosNodeArgs) -> anyhow::Result<ExitCode> {
 
 /// The node's `image_transport` for a peer input kind: the one stream the camera sends (the
 /// node's `-p` overrides of a case are `name:=value` texts).
-fn transport(kind: &str) -> &'static str {
+pub(super) fn transport(kind: &str) -> &'static str {
     if kind == "jpeg" { "compressed" } else { "raw" }
 }
 

@@ -204,6 +204,23 @@ pub fn parse_override(arg: &str) -> Result<(String, ParamValue), ParamsError> {
     Ok((name.trim().to_owned(), yaml_to_param(name, &yaml)?))
 }
 
+/// A ros2-client parameter value (as a set request carries it) as the node's [`ParamValue`].
+pub fn from_ros_value(v: &ros2_client::ParameterValue) -> ParamValue {
+    use ros2_client::ParameterValue;
+    match v {
+        ParameterValue::NotSet => ParamValue::NotSet,
+        ParameterValue::Boolean(b) => ParamValue::Bool(*b),
+        ParameterValue::Integer(i) => ParamValue::Integer(*i),
+        ParameterValue::Double(d) => ParamValue::Double(*d),
+        ParameterValue::String(s) => ParamValue::String(s.clone()),
+        ParameterValue::ByteArray(b) => ParamValue::ByteArray(b.clone()),
+        ParameterValue::BooleanArray(b) => ParamValue::BoolArray(b.clone()),
+        ParameterValue::IntegerArray(i) => ParamValue::IntegerArray(i.clone()),
+        ParameterValue::DoubleArray(d) => ParamValue::DoubleArray(d.clone()),
+        ParameterValue::StringArray(s) => ParamValue::StringArray(s.clone()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

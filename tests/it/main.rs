@@ -15,6 +15,7 @@ mod eval_golden;
 mod eval_rope3d;
 mod frame_decode;
 mod frame_sync;
+mod fuzz_regressions;
 mod geometry_golden;
 mod geometry_random;
 mod launch_files;

@@ -850,6 +850,89 @@ def scenario_autoware(p, spec):
     return {"objects": None, "detections_received": len(p.detections)}
 
 
+def scenario_soak(p, spec):
+    """A long stream for `bevheight bench soak`: images at `image_hz`, pitch sets at `param_hz`
+    for `seconds`; one JSON line per `window_s` (frames sent, detections matched by stamp with
+    their latency, pose sets answered, the node's diagnostics), then the final line."""
+    image_dt = 1.0 / spec["image_hz"]
+    param_dt = 1.0 / spec["param_hz"] if spec["param_hz"] > 0 else None
+    window_s = spec.get("window_s", 60.0)
+    stamp, det = p.until_detected(p.publish_jpeg, spec.get("timeout_s", 60))
+    if stamp is None:
+        return {"error": "no detection for the first frame"}
+    p.wait_diag(lambda v: v.get("last_output_stamp_ns") == str(stamp), 5)
+    p.param_client.wait_for_service(timeout_sec=5)
+    print(json.dumps({"start": True, "diagnostics": p.wait_diag(lambda v: True, 0.5)}), flush=True)
+    pitches = spec["pitches"]
+    sent_all = set()
+    totals = {"sent": 0, "received": 0, "param_sets": 0, "param_ok": 0, "param_failed": 0}
+    window = {"sent": 0, "latencies_ms": [], "param_sets": 0, "param_ok": 0}
+    pending, k = [], 0
+
+    def collect():
+        for t, d in p.detections:
+            if d["stamp_ns"] in sent_all:
+                window["latencies_ms"].append((t - d["stamp_ns"]) / 1e6)
+                sent_all.discard(d["stamp_ns"])
+                totals["received"] += 1
+        p.detections.clear()
+        still = []
+        for f in pending:
+            if f.done():
+                ok = f.result().results[0].successful
+                window["param_ok"] += ok
+                totals["param_ok"] += ok
+                totals["param_failed"] += not ok
+            else:
+                still.append(f)
+        pending[:] = still
+
+    def flush(index, final=False):
+        lat = sorted(window["latencies_ms"])
+        q = lambda x: lat[round((len(lat) - 1) * x)] if lat else None
+        line = {"window": index, "final": final, "sent": window["sent"], "received": len(lat),
+                "latency_p50_ms": q(0.5), "latency_p95_ms": q(0.95),
+                "param_sets": window["param_sets"], "param_ok": window["param_ok"],
+                "totals": dict(totals),
+                "diagnostics": diag_values(p.diag, spec.get("diag_suffix", ": camera")) if p.diag else None}
+        print(json.dumps(line), flush=True)
+        window.update({"sent": 0, "latencies_ms": [], "param_sets": 0, "param_ok": 0})
+
+    t0 = time.monotonic()
+    next_img, next_par, next_flush, index = t0, t0, t0 + window_s, 1
+    while time.monotonic() - t0 < spec["seconds"]:
+        now = time.monotonic()
+        if now >= next_img:
+            p.publish_info()
+            sent_all.add(p.publish_jpeg())
+            window["sent"] += 1
+            totals["sent"] += 1
+            next_img += image_dt
+        if param_dt is not None and now >= next_par:
+            req = SetParameters.Request()
+            pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=pitches[k % len(pitches)])
+            req.parameters.append(Parameter(name="camera.pose.pitch", value=pv))
+            pending.append(p.param_client.call_async(req))
+            window["param_sets"] += 1
+            totals["param_sets"] += 1
+            k += 1
+            next_par += param_dt
+        if now >= next_flush:
+            collect()
+            flush(index)
+            index += 1
+            next_flush += window_s
+        p.spin(0.002)
+        collect()
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and (pending or time.monotonic() < end - 3.0):
+        p.spin(0.05)
+        collect()
+    totals["param_unanswered"] = len(pending)
+    flush(index, final=True)
+    return {"done": True, "totals": totals}
+
+
 def main():
     scenario, spec_path = sys.argv[1], sys.argv[2]
     with open(spec_path) as f:
@@ -869,6 +952,7 @@ def main():
         "tf_out": scenario_tf_out,
         "param_info": scenario_param_info,
         "autoware": scenario_autoware,
+        "soak": scenario_soak,
     }[scenario]
     result = fn(p, spec)
     print(json.dumps(result), flush=True)

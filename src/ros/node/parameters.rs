@@ -165,21 +165,6 @@ fn param_from_json(v: &serde_json::Value) -> Option<ParamValue> {
     })
 }
 
-fn to_param(v: &ParameterValue) -> ParamValue {
-    match v {
-        ParameterValue::NotSet => ParamValue::NotSet,
-        ParameterValue::Boolean(b) => ParamValue::Bool(*b),
-        ParameterValue::Integer(i) => ParamValue::Integer(*i),
-        ParameterValue::Double(d) => ParamValue::Double(*d),
-        ParameterValue::String(s) => ParamValue::String(s.clone()),
-        ParameterValue::ByteArray(b) => ParamValue::ByteArray(b.clone()),
-        ParameterValue::BooleanArray(b) => ParamValue::BoolArray(b.clone()),
-        ParameterValue::IntegerArray(i) => ParamValue::IntegerArray(i.clone()),
-        ParameterValue::DoubleArray(d) => ParamValue::DoubleArray(d.clone()),
-        ParameterValue::StringArray(s) => ParamValue::StringArray(s.clone()),
-    }
-}
-
 fn from_param(v: &ParamValue) -> ParameterValue {
     match v {
         ParamValue::NotSet => ParameterValue::NotSet,
@@ -209,7 +194,8 @@ pub(super) fn validator(
         for (cam, store) in &cameras {
             for pose in POSE_NAMES {
                 if name == cam.param(pose) {
-                    let r = store.set_pose_parameters(&[(pose, to_param(value))]);
+                    let r = store
+                        .set_pose_parameters(&[(pose, crate::ros::params::from_ros_value(value))]);
                     return if r.successful {
                         info!("{}: {name} = {value:?} accepted", cam.label());
                         Ok(())
