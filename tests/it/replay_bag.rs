@@ -223,3 +223,117 @@ fn replay_cli_refuses_bad_flags_and_bags() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("no image topic"), "{err}");
 }
+
+/// Log times in the order a bag's storage holds them (the MCAP records or sqlite3 rows as
+/// written, not as [`BagReader`] yields them).
+fn storage_order_times(bag: &Path, storage: StorageFormat) -> Vec<u64> {
+    let file = std::fs::read_dir(bag)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == storage.extension()))
+        .expect("a storage file");
+    match storage {
+        StorageFormat::Mcap => {
+            let bytes = std::fs::read(&file).unwrap();
+            mcap::MessageStream::new(&bytes)
+                .unwrap()
+                .map(|m| m.unwrap().log_time)
+                .collect()
+        }
+        StorageFormat::Sqlite3 => {
+            let conn = rusqlite::Connection::open(&file).unwrap();
+            let mut stmt = conn
+                .prepare("SELECT timestamp FROM messages ORDER BY id")
+                .unwrap();
+            stmt.query_map([], |r| r.get::<_, i64>(0))
+                .unwrap()
+                .map(|t| t.unwrap() as u64)
+                .collect()
+        }
+    }
+}
+
+#[test]
+fn a_bag_stored_out_of_log_time_order_replays_and_evaluates_like_its_sorted_copy() {
+    use bevheight::bag::{BagWriter, WriterOptions};
+    use bevheight::data::sidecar::SIDECAR_FILE;
+
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("dair");
+    synth_fixture(&root, 3, 960, 540);
+    let sorted = convert_fixture(&root, &dir.path().join("in"), StorageFormat::Mcap);
+    let device = burn::tensor::Device::flex();
+    let detector = Detector::load(Path::new(PRESET), None, &device).unwrap();
+    let eval = |gt: &Path, pred: &Path| -> String {
+        let out = Command::new(env!("CARGO_BIN_EXE_bevheight"))
+            .args(["eval", "bag", "--gt"])
+            .arg(gt)
+            .arg("--pred")
+            .arg(pred)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let reference = dir.path().join("sorted_out");
+    run(&sorted, &reference, &detector, &ReplayOptions::default());
+    let want = detections(&reference);
+    assert_eq!(want.len(), 3);
+    let want_eval = eval(&sorted, &reference);
+
+    // The same messages stored newest stamp first (messages of one stamp keep their order:
+    // rosbag2 breaks ties by storage order, so a reordered tie is a different bag).
+    let reader = BagReader::open(&sorted).unwrap();
+    let mut groups: Vec<Vec<bevheight::bag::BagMessage>> = Vec::new();
+    for m in reader.messages(&ReadFilter::default()).unwrap() {
+        let m = m.unwrap();
+        match groups.last_mut() {
+            Some(g) if g[0].log_time_ns == m.log_time_ns => g.push(m),
+            _ => groups.push(vec![m]),
+        }
+    }
+    assert!(groups.len() >= 3, "several stamps to reorder");
+    let all: Vec<_> = groups.into_iter().rev().flatten().collect();
+    for storage in [StorageFormat::Mcap, StorageFormat::Sqlite3] {
+        let shuffled = dir
+            .path()
+            .join(format!("reversed_{}", storage.identifier()));
+        let mut w = BagWriter::create(&shuffled, WriterOptions::new(storage)).unwrap();
+        let mut ids = std::collections::HashMap::new();
+        for t in reader.topics() {
+            ids.insert(
+                t.name.clone(),
+                w.add_topic_by_name(&t.name, &t.type_name).unwrap(),
+            );
+        }
+        for m in &all {
+            w.write_raw(ids[&m.topic.name], m.log_time_ns, &m.data)
+                .unwrap();
+        }
+        w.finish().unwrap();
+        std::fs::copy(sorted.join(SIDECAR_FILE), shuffled.join(SIDECAR_FILE)).unwrap();
+        let stored = storage_order_times(&shuffled, storage);
+        assert!(
+            stored.windows(2).any(|w| w[0] > w[1]),
+            "{storage:?}: the storage order must differ from log time"
+        );
+
+        let out = dir.path().join(format!("out_{}", storage.identifier()));
+        let record = run(&shuffled, &out, &detector, &ReplayOptions::default());
+        assert_eq!(record.skipped_without_calibration, 0, "{storage:?}");
+        let got = detections(&out);
+        assert_eq!(got.len(), want.len(), "{storage:?}");
+        for ((gt, _, gb), (wt, _, wb)) in got.iter().zip(&want) {
+            assert_eq!(gt, wt, "{storage:?}: log time");
+            assert!(
+                gb == wb,
+                "{storage:?}: detections at {gt} differ from the sorted bag's"
+            );
+        }
+        assert_eq!(eval(&shuffled, &out), want_eval, "{storage:?}: eval bag");
+    }
+}
