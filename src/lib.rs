@@ -12,6 +12,7 @@ pub mod eval;
 pub mod frame;
 pub mod fuzz;
 pub mod geometry;
+pub mod heap;
 pub mod live;
 pub mod model;
 pub mod msgs;

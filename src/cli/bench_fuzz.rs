@@ -104,7 +104,7 @@ pub fn run(args: &FuzzArgs) -> anyhow::Result<ExitCode> {
     }
     // Rejections log warnings by design (a truncated bag, a bad string): millions of them.
     super::set_log_level(tracing::Level::ERROR);
-    if !fuzz::alloc::installed() {
+    if !crate::heap::installed() {
         eprintln!(
             "bench fuzz: the metering allocator is not installed; allocations are not measured"
         );

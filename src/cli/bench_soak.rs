@@ -5,15 +5,16 @@
 //! with their `CameraInfo` at `--hz` and sets `camera.pose.pitch` at `--param-hz`; once per
 //! window it prints what it sent, the detections it got back (matched by stamp, latency from
 //! the header stamp to arrival) and the node's `/diagnostics`. This command samples the node
-//! process's resident memory and open file descriptors from `/proc` at each of those lines and
-//! prints a table, then checks the run: no crash (the node alive throughout, exit 0 on
+//! process's resident memory from `/proc` every second (a row gives the window's median) and
+//! its open file descriptors at each of those lines, and prints a table, then checks the run: no crash (the node alive throughout, exit 0 on
 //! SIGTERM), resident memory within the drift bound after the first window, and every input
 //! accounted for (published = received − counted drops − malformed, peer's count = published).
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, ExitCode, Stdio};
-use std::sync::mpsc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
 use anyhow::{Context, anyhow};
@@ -183,17 +184,38 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
     }
     let first = sample(pid)?;
     println!(
-        "\n| minutes | RSS MiB | open fds | sent | published | latency p50 | latency p95 | pose sets ok | node received | node published | dropped | malformed |"
+        "\n| minutes | RSS MiB (median of 1 s samples) | heap live MiB | open fds | sent | published | latency p50 | latency p95 | pose sets ok | node received | node published | dropped | malformed |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
     let mib = |s: ProcSample| s.rss_kib as f64 / 1024.0;
     println!(
-        "| start | {:.1} | {} | | | | | | {} | {} | | |",
+        "| start | {:.1} | {} | {} | | | | | | {} | {} | | |",
         mib(first),
+        start["diagnostics"]["process.heap_live_mib"]
+            .as_str()
+            .unwrap_or("n/a"),
         first.fds,
         counter(&start["diagnostics"], "frames_received"),
         counter(&start["diagnostics"], "frames_processed"),
     );
+    // Resident memory sampled every second; a row gives its window's median, so one frame's
+    // buffers in flight (a decoded 1080p frame is 6 MB) do not decide the drift.
+    let rss_samples = Arc::new(Mutex::new(Vec::<u64>::new()));
+    let sampling = Arc::new(AtomicBool::new(true));
+    {
+        let (rss_samples, sampling) = (rss_samples.clone(), sampling.clone());
+        std::thread::spawn(move || {
+            while sampling.load(Ordering::Relaxed) {
+                if let Ok(s) = sample(pid) {
+                    rss_samples
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .push(s.rss_kib);
+                }
+                std::thread::sleep(Duration::from_secs(1));
+            }
+        });
+    }
     let mut samples = Vec::new();
     let mut crashed = None;
     let last = loop {
@@ -201,13 +223,19 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
         if let Some(status) = node.0.try_wait()? {
             crashed = Some(format!("the node exited during the run: {status}"));
         }
-        let s = match sample(pid) {
+        let mut s = match sample(pid) {
             Ok(s) => s,
             Err(e) => {
                 crashed.get_or_insert(format!("{e:#}"));
                 break line;
             }
         };
+        let mut window: Vec<u64> =
+            std::mem::take(&mut *rss_samples.lock().unwrap_or_else(|p| p.into_inner()));
+        if !window.is_empty() {
+            window.sort_unstable();
+            s.rss_kib = window[window.len() / 2];
+        }
         samples.push(s);
         let d = &line["diagnostics"];
         let ms = |k: &str| {
@@ -218,10 +246,11 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
         let (drops, _) = counters(d, "dropped.");
         let (_, malformed) = counters(d, "malformed.");
         println!(
-            "| {:.1}{} | {:.1} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {malformed} |",
+            "| {:.1}{} | {:.1} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {malformed} |",
             line["window"].as_f64().unwrap_or(0.0) * args.window_s / 60.0,
             if line["final"] == true { " (end)" } else { "" },
             mib(s),
+            d["process.heap_live_mib"].as_str().unwrap_or("n/a"),
             s.fds,
             line["sent"],
             line["received"],
@@ -241,6 +270,7 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
             break line;
         }
     };
+    sampling.store(false, Ordering::Relaxed);
     let _ = peer.wait();
     let _ = Command::new("kill")
         .args(["-TERM", &pid.to_string()])

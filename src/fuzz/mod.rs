@@ -7,12 +7,11 @@
 //! `.safetensors`, `.ckpt`). [`run`] feeds it mutated seeds ([`mutate`]) and records, per
 //! case: a panic (caught, its input saved), a hang (a watchdog ends the process after saving
 //! the input), the bytes allocated at the case's peak against the target's stated bound
-//! ([`alloc`]), and the typed error of each rejection.
+//! ([`crate::heap`]), and the typed error of each rejection.
 //!
 //! This is a stable-toolchain driver in the spirit of `cargo fuzz` (no coverage feedback, but
 //! structure-aware seeds and havoc stacks), so it runs wherever the project builds.
 
-pub mod alloc;
 pub mod mutate;
 pub mod targets;
 
@@ -225,7 +224,7 @@ pub fn case_input(target: &Target, seed: u64, case: u64) -> Vec<u8> {
 
 /// Fuzzes `target`: its seeds, then `opts.cases` mutated cases (or until `max_seconds`).
 pub fn run(target: &mut Target, opts: &RunOptions) -> Report {
-    let metered = alloc::installed();
+    let metered = crate::heap::installed();
     let w = watch();
     w.limit_ms
         .store((opts.hang_seconds * 1000.0) as u64, Ordering::Relaxed);
@@ -262,7 +261,7 @@ pub fn run(target: &mut Target, opts: &RunOptions) -> Report {
     let mutator_seeds = target.seeds.clone();
     let mutator = Mutator::new(&mutator_seeds, target.kind, target.focus);
     if metered {
-        alloc::start();
+        crate::heap::start();
     }
     let total = seeds.len() as u64 + opts.cases;
     for i in 0..total {
@@ -283,14 +282,14 @@ pub fn run(target: &mut Target, opts: &RunOptions) -> Report {
             input.clone(),
             opts.findings.clone(),
         ));
-        let base = alloc::case_start();
+        let base = crate::heap::case_start();
         let t0 = Instant::now();
         w.started_ms
             .store(w.epoch.elapsed().as_millis() as u64 + 1, Ordering::Relaxed);
         let outcome = catch_unwind(AssertUnwindSafe(|| (target.run)(&input)));
         w.started_ms.store(0, Ordering::Relaxed);
         let took = t0.elapsed();
-        let peak = alloc::case_peak(base);
+        let peak = crate::heap::case_peak(base);
         if is_seed {
             if matches!(outcome, Ok(Outcome::Accepted)) {
                 report.seeds_accepted += 1;
@@ -339,7 +338,7 @@ pub fn run(target: &mut Target, opts: &RunOptions) -> Report {
         }
     }
     *w.current.lock().unwrap_or_else(|p| p.into_inner()) = None;
-    alloc::stop();
+    crate::heap::stop();
     std::panic::set_hook(previous_hook);
     report.elapsed = start.elapsed();
     report
@@ -360,18 +359,18 @@ pub struct InputResult {
 
 /// Runs `target` once on each of `inputs` (a finding's saved input, a regression case).
 pub fn run_inputs(target: &mut Target, inputs: &[Vec<u8>]) -> Vec<InputResult> {
-    let metered = alloc::installed();
+    let metered = crate::heap::installed();
     let previous_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|info| {
         *LAST_PANIC.lock().unwrap_or_else(|p| p.into_inner()) = Some(info.to_string());
     }));
     if metered {
-        alloc::start();
+        crate::heap::start();
     }
     let out = inputs
         .iter()
         .map(|input| {
-            let base = alloc::case_start();
+            let base = crate::heap::case_start();
             let t0 = Instant::now();
             let outcome = catch_unwind(AssertUnwindSafe(|| (target.run)(input))).map_err(|_| {
                 LAST_PANIC
@@ -382,13 +381,13 @@ pub fn run_inputs(target: &mut Target, inputs: &[Vec<u8>]) -> Vec<InputResult> {
             });
             InputResult {
                 outcome,
-                peak: metered.then(|| alloc::case_peak(base)),
+                peak: metered.then(|| crate::heap::case_peak(base)),
                 bound: (target.alloc_bound)(input.len()),
                 took: t0.elapsed(),
             }
         })
         .collect();
-    alloc::stop();
+    crate::heap::stop();
     std::panic::set_hook(previous_hook);
     out
 }

@@ -100,6 +100,30 @@ impl StopSignals {
     }
 }
 
+/// The process's memory, on every status: bytes live on the heap (what the program holds)
+/// and the resident size (what the kernel charges), MiB; their gap is allocator slack.
+fn process_values() -> Vec<(String, String)> {
+    let mib = |b: f64| format!("{:.1}", b / f64::from(1 << 20));
+    let mut values = Vec::new();
+    if crate::heap::installed() {
+        values.push((
+            "process.heap_live_mib".to_owned(),
+            mib(crate::heap::live_bytes() as f64),
+        ));
+    }
+    let rss_kib = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
+        });
+    if let Some(kib) = rss_kib {
+        values.push(("process.rss_mib".to_owned(), mib(kib * 1024.0)));
+    }
+    values
+}
+
 /// How often freed heap pages are handed back to the kernel.
 const TRIM_PERIOD: Duration = Duration::from_secs(10);
 
@@ -205,6 +229,10 @@ impl DiagnosticsLoop {
         }
         let shared = lock(&self.shared_inputs).report(now);
         reports.push((format!("{fqn}: tf and parameters"), shared));
+        let process = process_values();
+        for (_, r) in &mut reports {
+            r.values.extend(process.iter().cloned());
+        }
         if let Err(e) = self
             .publisher
             .publish(wire::diagnostics_msg(now, fqn, &reports))

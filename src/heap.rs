@@ -1,16 +1,19 @@
-//! A global allocator that can meter the bytes a fuzz case allocates.
+//! The process's heap, metered: a global allocator that counts live bytes, and their peak
+//! while a fuzz run asks for it.
 //!
-//! `main.rs` installs [`MeteredAllocator`]; it forwards to the system allocator and, only while
-//! [`start`] has switched metering on, keeps the live byte count and its peak. The fuzz driver
-//! reads the peak of each case ([`case_peak`]) against the target's stated bound. With metering
-//! off (the node, every other command) the cost is one relaxed load per allocation.
+//! `main.rs` installs [`MeteredAllocator`]; it forwards to the system allocator and counts the
+//! bytes live ([`live_bytes`], reported by the node's diagnostics, so a growing heap tells a
+//! leak from allocator fragmentation in the resident size). While [`start`] has switched peak
+//! metering on, it also keeps the high-water mark: the fuzz driver reads the peak of each case
+//! ([`case_peak`]) against the target's stated bound. Cost: one relaxed atomic add per
+//! allocation and free, and a `fetch_max` while metering.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicIsize, Ordering::Relaxed};
 
 static METERING: AtomicBool = AtomicBool::new(false);
 static INSTALLED: AtomicBool = AtomicBool::new(false);
-// Signed: blocks allocated before metering started are freed while it runs.
+// Signed: a free may be counted before its allocation on another thread.
 static LIVE: AtomicIsize = AtomicIsize::new(0);
 static PEAK: AtomicIsize = AtomicIsize::new(0);
 
@@ -19,18 +22,18 @@ static PEAK: AtomicIsize = AtomicIsize::new(0);
 pub struct MeteredAllocator;
 
 fn grow(bytes: usize) {
-    INSTALLED.store(true, Relaxed);
+    if !INSTALLED.load(Relaxed) {
+        INSTALLED.store(true, Relaxed);
+    }
+    let bytes = bytes as isize;
+    let now = LIVE.fetch_add(bytes, Relaxed) + bytes;
     if METERING.load(Relaxed) {
-        let bytes = bytes as isize;
-        let now = LIVE.fetch_add(bytes, Relaxed) + bytes;
         PEAK.fetch_max(now, Relaxed);
     }
 }
 
 fn shrink(bytes: usize) {
-    if METERING.load(Relaxed) {
-        LIVE.fetch_sub(bytes as isize, Relaxed);
-    }
+    LIVE.fetch_sub(bytes as isize, Relaxed);
 }
 
 // SAFETY: every call forwards to `System` with the caller's layout; the meter only counts.
@@ -77,15 +80,18 @@ pub fn installed() -> bool {
     INSTALLED.load(Relaxed)
 }
 
-/// Switches metering on (live bytes counted from now; frees of older blocks may make the
-/// count dip, which only lowers the measured peaks).
+/// Bytes live on the heap now (0 without [`MeteredAllocator`]).
+pub fn live_bytes() -> usize {
+    LIVE.load(Relaxed).max(0) as usize
+}
+
+/// Switches peak metering on.
 pub fn start() {
-    LIVE.store(0, Relaxed);
-    PEAK.store(0, Relaxed);
+    PEAK.store(LIVE.load(Relaxed), Relaxed);
     METERING.store(true, Relaxed);
 }
 
-/// Switches metering off.
+/// Switches peak metering off.
 pub fn stop() {
     METERING.store(false, Relaxed);
 }
