@@ -1,9 +1,10 @@
 //! The process's heap, metered: a global allocator that counts live bytes, and their peak
 //! while a fuzz run asks for it.
 //!
-//! `main.rs` installs [`MeteredAllocator`]; it forwards to the system allocator and counts the
-//! bytes live ([`live_bytes`], reported by the node's diagnostics, so a growing heap tells a
-//! leak from allocator fragmentation in the resident size). While [`start`] has switched peak
+//! `src/bin/bevheight-fuzz.rs` installs [`MeteredAllocator`] (the main binary does not: the
+//! counting costs the network about half again its time); it forwards to the system allocator
+//! and counts the bytes live ([`live_bytes`], which the node's diagnostics report when the
+//! meter is installed). While [`start`] has switched peak
 //! metering on, it also keeps the high-water mark: the fuzz driver reads the peak of each case
 //! ([`case_peak`]) against the target's stated bound. Cost: one relaxed atomic add per
 //! allocation and free, and a `fetch_max` while metering.

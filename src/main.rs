@@ -2,10 +2,6 @@
 
 use clap::Parser;
 
-/// The system allocator, with the byte meter `bench fuzz` reads (off unless fuzzing).
-#[global_allocator]
-static ALLOCATOR: bevheight::heap::MeteredAllocator = bevheight::heap::MeteredAllocator;
-
 fn main() -> std::process::ExitCode {
     bevheight::cli::retain_freed_memory();
     bevheight::cli::init_tracing();

@@ -106,7 +106,7 @@ pub fn run(args: &FuzzArgs) -> anyhow::Result<ExitCode> {
     super::set_log_level(tracing::Level::ERROR);
     if !crate::heap::installed() {
         eprintln!(
-            "bench fuzz: the metering allocator is not installed; allocations are not measured"
+            "bench fuzz: this binary has no heap meter (allocations are not measured); run `bevheight-fuzz bench fuzz …` for them"
         );
     }
     let opts = RunOptions {

@@ -14,8 +14,9 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// `bench fuzz` through the binary with the heap meter (`src/bin/bevheight-fuzz.rs`).
 fn fuzz(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_bevheight"))
+    Command::new(env!("CARGO_BIN_EXE_bevheight-fuzz"))
         .args(["bench", "fuzz", "--findings"])
         .arg(Path::new(env!("CARGO_TARGET_TMPDIR")).join("fuzz-findings"))
         .args(args)
