@@ -1,8 +1,8 @@
 //! The process's heap, metered: a global allocator that counts live bytes, and their peak
 //! while a fuzz run asks for it.
 //!
-//! `src/bin/bevheight-fuzz.rs` installs [`MeteredAllocator`] (the main binary does not: the
-//! counting costs the network about half again its time); it forwards to the system allocator
+//! `src/bin/bevheight-fuzz.rs` installs [`MeteredAllocator`] (the main binary does not, so
+//! the node and the benchmarks never pay for the counting); it forwards to the system allocator
 //! and counts the bytes live ([`live_bytes`], which the node's diagnostics report when the
 //! meter is installed). While [`start`] has switched peak
 //! metering on, it also keeps the high-water mark: the fuzz driver reads the peak of each case

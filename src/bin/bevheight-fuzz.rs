@@ -1,9 +1,9 @@
 //! `bevheight` with the heap meter installed: `bevheight-fuzz bench fuzz …` checks every fuzz
 //! case's peak allocation against its bound.
 //!
-//! The meter is a separate binary because counting every allocation costs the network dearly
-//! (`bench model`, golden small on one core: 111 → 180 ms per frame); the main binary runs
-//! without it and `bench fuzz` there reports no allocation figures.
+//! The meter is a separate binary so that the node and the benchmarks never pay for counting
+//! every allocation; the main binary runs without it and `bench fuzz` there reports no
+//! allocation figures.
 
 use clap::Parser;
 
