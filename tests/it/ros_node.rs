@@ -753,7 +753,10 @@ fn the_node_subscribes_only_to_the_chosen_image_transport_and_names_the_other() 
 fn detector_errors_raise_the_camera_status_to_error() {
     let py = crate::py::rclpy();
     let fx = Fixture::new();
-    let spec = fx.spec(json!({"image_hz": 5.0, "seconds": 6.0,
+    // JPEG frames and a long window that ends once the status names the errors: 6 MB raw
+    // frames through a best-effort reader can all be lost on a busy 2-core machine (a CI run
+    // saw none of 30 arrive in 6 s).
+    let spec = fx.spec(json!({"image_hz": 5.0, "seconds": 40.0, "kind": "jpeg",
                               "until_message": "detector failed", "after_s": 1.0}));
     let params = tiny_params(&fx, "");
     let run = start_with_env(
@@ -790,7 +793,7 @@ fn detector_errors_raise_the_camera_status_to_error() {
 fn a_panic_in_the_inference_thread_reports_error_and_exits_non_zero() {
     let py = crate::py::rclpy();
     let fx = Fixture::new();
-    let spec = fx.spec(json!({"image_hz": 5.0, "seconds": 20.0,
+    let spec = fx.spec(json!({"image_hz": 5.0, "seconds": 40.0, "kind": "jpeg",
                               "until_message": "panicked", "after_s": 0.5}));
     let params = tiny_params(&fx, "");
     let mut run = start_with_env(

@@ -707,8 +707,9 @@ def scenario_transport(p, spec):
 
 
 def scenario_faults(p, spec):
-    """Raw frames at `image_hz` for up to `seconds`, every camera status kept; with
-    `until_message`, stops once a status message contains it (then keeps listening `after_s`)."""
+    """Frames (`kind`: "raw" or "jpeg") at `image_hz` for up to `seconds`, every camera status
+    kept; with `until_message`, stops once a status message contains it (then keeps listening
+    `after_s`)."""
     statuses = []
     seen = None
 
@@ -721,12 +722,13 @@ def scenario_faults(p, spec):
                              "dropped.detector_error": v.get("dropped.detector_error")})
 
     p.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    publish = p.publish_jpeg if spec.get("kind", "raw") == "jpeg" else p.publish_raw
     stamps = []
     end = time.monotonic() + spec["seconds"]
     dt = 1.0 / spec["image_hz"]
     while time.monotonic() < end:
         p.publish_info()
-        stamps.append(p.publish_raw())
+        stamps.append(publish())
         p.spin(dt)
         if seen is None and spec.get("until_message"):
             if any(spec["until_message"] in s["message"] for s in statuses):
