@@ -168,6 +168,7 @@ impl Endpoints {
                     None
                 },
                 markers: w.publisher(&c.topic("markers"), reliable(1))?,
+                markers_topic: w.absolute(&c.topic("markers")),
                 label_info: w.publisher(
                     &c.topic("label_info"),
                     qos(true, Durability::TransientLocal, 1),

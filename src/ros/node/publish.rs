@@ -25,6 +25,8 @@ pub(super) struct CameraOutputs {
     pub objects: Option<Publisher<DetectedObjects>>,
     /// `markers`.
     pub markers: Publisher<MarkerArray>,
+    /// The markers topic's absolute name: markers are built only while something subscribes.
+    pub markers_topic: String,
     /// `label_info` (transient local).
     pub label_info: Publisher<LabelInfo>,
     /// `debug/processing_time/<stage>_ms`.
@@ -64,7 +66,9 @@ impl CameraOutputs {
         {
             warn!("{}: objects: {e:?}", self.label);
         }
-        if self.markers.get_subscription_count(node) > 0
+        // By topic name: `Publisher::get_subscription_count` logs an ERROR for every call
+        // until a first reader has matched, i.e. once per frame on a site without RViz.
+        if node.subscription_count(&self.markers_topic) > 0
             && let Err(e) = self
                 .markers
                 .publish(wire::markers_msg(stamp, road_frame, boxes))
