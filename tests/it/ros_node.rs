@@ -234,6 +234,15 @@ impl Running {
             "node exit {exit:?} after SIGTERM; log:\n{log}"
         );
         assert!(log.contains("SIGTERM, shutting down"), "log:\n{log}");
+        let misuse: Vec<&str> = log
+            .lines()
+            .filter(|l| l.contains("ERROR") && l.contains("ros2_client"))
+            .take(3)
+            .collect();
+        assert!(
+            misuse.is_empty(),
+            "ros2-client complained about the node's endpoints: {misuse:?}"
+        );
         result
     }
 }
@@ -823,6 +832,27 @@ fn a_panic_in_the_inference_thread_reports_error_and_exits_non_zero() {
         .find(|s| s["message"].as_str().unwrap_or("").contains("panicked"))
         .unwrap_or_else(|| panic!("no status reports the panic: {r}"));
     assert_eq!(last["level"], 2, "{last}");
+}
+
+#[test]
+fn a_stopped_and_continued_node_keeps_detecting() {
+    // SIGSTOP/SIGCONT (docker pause, a supervisor, a debugger) makes epoll_wait fail with
+    // EINTR in every DDS thread; unpatched rustdds ended its event loop and discovery threads
+    // on it and the node went silent for good (vendor/rustdds/README.md).
+    let py = crate::py::rclpy();
+    let fx = Fixture::new();
+    let pid_file = fx.path("node.pid");
+    let spec = fx.spec(json!({"pid_file": pid_file, "cycles": 3, "stopped_s": 1.0}));
+    let params = tiny_params(&fx, "    image_transport: compressed\n");
+    let run = start(&py, &fx, "stop_continue", 75, &spec, &params);
+    std::fs::write(&pid_file, run.node.id().to_string()).expect("pid file");
+    let r = run.finish(Duration::from_secs(180));
+    assert_eq!(r["first"], true, "{r}");
+    assert_eq!(
+        r["after_continue"],
+        json!([true, true, true]),
+        "detections after every stop and continue: {r}"
+    );
 }
 
 #[test]

@@ -739,6 +739,30 @@ def scenario_faults(p, spec):
             "statuses": statuses}
 
 
+def scenario_stop_continue(p, spec):
+    """Detects a JPEG frame, then `cycles` times stops the node (SIGSTOP) for `stopped_s`,
+    continues it (SIGCONT) and waits for a detection of a new frame: every DDS thread of the
+    node survives the EINTR a stop and continue leaves (signal(7)). The node's pid is read from
+    `pid_file`, which the test writes once the node runs."""
+    import signal
+
+    first = p.until_detected(p.publish_jpeg, spec.get("timeout_s", 30))[1] is not None
+    end = time.monotonic() + 30
+    while not os.path.exists(spec["pid_file"]) and time.monotonic() < end:
+        time.sleep(0.05)
+    with open(spec["pid_file"]) as f:
+        pid = int(f.read())
+    after = []
+    for _ in range(spec.get("cycles", 3)):
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(spec.get("stopped_s", 1.0))
+        os.kill(pid, signal.SIGCONT)
+        p.spin(0.3)
+        stamp, det = p.until_detected(p.publish_jpeg, spec.get("timeout_s", 30))
+        after.append(det is not None)
+    return {"first": first, "after_continue": after}
+
+
 def scenario_rosout(p, spec):
     """/rosout as `ros2 topic echo /rosout` sees it: the node's records while it detects a frame
     and refuses a pose."""
@@ -950,6 +974,7 @@ def main():
         "malformed": scenario_malformed,
         "transport": scenario_transport,
         "faults": scenario_faults,
+        "stop_continue": scenario_stop_continue,
         "rosout": scenario_rosout,
         "tf_out": scenario_tf_out,
         "param_info": scenario_param_info,
