@@ -54,19 +54,30 @@ pub struct SoakArgs {
 #[derive(Debug, Clone, Copy)]
 struct ProcSample {
     rss_kib: u64,
+    /// The anonymous part of `rss_kib` (heap, stacks): what a leak or allocator slack grows.
+    anon_kib: u64,
+    /// The file-backed part (the binary's code and embedded data paged in on first use).
+    file_kib: u64,
     fds: usize,
 }
 
 fn sample(pid: u32) -> anyhow::Result<ProcSample> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status"))
         .with_context(|| format!("/proc/{pid}/status (is the node still running?)"))?;
-    let rss_kib = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.split_whitespace().next()?.parse().ok())
-        .context("VmRSS in /proc status")?;
+    let field = |name: &str| -> anyhow::Result<u64> {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.split_whitespace().next()?.parse().ok())
+            .with_context(|| format!("{name} in /proc status"))
+    };
     let fds = std::fs::read_dir(format!("/proc/{pid}/fd"))?.count();
-    Ok(ProcSample { rss_kib, fds })
+    Ok(ProcSample {
+        rss_kib: field("VmRSS:")?,
+        anon_kib: field("RssAnon:")?,
+        file_kib: field("RssFile:")?,
+        fds,
+    })
 }
 
 /// A counter from the node's diagnostics (0 when absent: a cause never seen).
@@ -184,13 +195,21 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
     }
     let first = sample(pid)?;
     println!(
-        "\n| minutes | RSS MiB (median of 1 s samples) | heap live MiB | open fds | sent | published | latency p50 | latency p95 | pose sets ok | node received | node published | dropped | malformed |"
+        "\n| minutes | RSS MiB (median of 1 s samples) | anon + file MiB | heap live MiB | open fds | sent | published | latency p50 | latency p95 | pose sets ok | node received | node published | dropped | malformed |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
     let mib = |s: ProcSample| s.rss_kib as f64 / 1024.0;
+    let parts = |s: ProcSample| {
+        format!(
+            "{:.1} + {:.1}",
+            s.anon_kib as f64 / 1024.0,
+            s.file_kib as f64 / 1024.0
+        )
+    };
     println!(
-        "| start | {:.1} | {} | {} | | | | | | {} | {} | | |",
+        "| start | {:.1} | {} | {} | {} | | | | | | {} | {} | | |",
         mib(first),
+        parts(first),
         start["diagnostics"]["process.heap_live_mib"]
             .as_str()
             .unwrap_or("n/a"),
@@ -200,7 +219,7 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
     );
     // Resident memory sampled every second; a row gives its window's median, so one frame's
     // buffers in flight (a decoded 1080p frame is 6 MB) do not decide the drift.
-    let rss_samples = Arc::new(Mutex::new(Vec::<u64>::new()));
+    let rss_samples = Arc::new(Mutex::new(Vec::<ProcSample>::new()));
     let sampling = Arc::new(AtomicBool::new(true));
     {
         let (rss_samples, sampling) = (rss_samples.clone(), sampling.clone());
@@ -210,7 +229,7 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
                     rss_samples
                         .lock()
                         .unwrap_or_else(|p| p.into_inner())
-                        .push(s.rss_kib);
+                        .push(s);
                 }
                 std::thread::sleep(Duration::from_secs(1));
             }
@@ -230,11 +249,17 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
                 break line;
             }
         };
-        let mut window: Vec<u64> =
+        let window: Vec<ProcSample> =
             std::mem::take(&mut *rss_samples.lock().unwrap_or_else(|p| p.into_inner()));
         if !window.is_empty() {
-            window.sort_unstable();
-            s.rss_kib = window[window.len() / 2];
+            let median = |f: fn(&ProcSample) -> u64| {
+                let mut v: Vec<u64> = window.iter().map(f).collect();
+                v.sort_unstable();
+                v[v.len() / 2]
+            };
+            s.rss_kib = median(|p| p.rss_kib);
+            s.anon_kib = median(|p| p.anon_kib);
+            s.file_kib = median(|p| p.file_kib);
         }
         samples.push(s);
         let d = &line["diagnostics"];
@@ -246,10 +271,11 @@ pub fn run(args: &SoakArgs) -> anyhow::Result<ExitCode> {
         let (drops, _) = counters(d, "dropped.");
         let (_, malformed) = counters(d, "malformed.");
         println!(
-            "| {:.1}{} | {:.1} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {malformed} |",
+            "| {:.1}{} | {:.1} | {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {malformed} |",
             line["window"].as_f64().unwrap_or(0.0) * args.window_s / 60.0,
             if line["final"] == true { " (end)" } else { "" },
             mib(s),
+            parts(s),
             d["process.heap_live_mib"].as_str().unwrap_or("n/a"),
             s.fds,
             line["sent"],
