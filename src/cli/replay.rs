@@ -77,6 +77,10 @@ pub struct ReplayArgs {
     /// /detections). The type follows from names ending in detections, markers, diagnostics.
     #[arg(long, requires = "realtime")]
     pub record: Vec<String>,
+    /// --realtime: the SROS2 enclave the player joins with (`/player`), under
+    /// `ROS_SECURITY_ENABLE=true` and `ROS_SECURITY_KEYSTORE`, as a node's `--enclave`.
+    #[arg(long, requires = "realtime")]
+    pub enclave: Option<String>,
     /// --realtime: seconds to wait for the node to subscribe and publish.
     #[arg(long, default_value_t = 15.0, requires = "realtime")]
     pub wait_for_node: f64,
@@ -226,6 +230,11 @@ fn run_realtime(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         .map(|r| RecordTopic::parse(r).map_err(|e| anyhow::anyhow!("--record {e}")))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let (domain_id, localhost_only) = crate::ros::node::domain_from_env()?;
+    let security = crate::ros::security::DdsSecurity::from_env(args.enclave.as_deref())
+        .map_err(|e| anyhow::anyhow!(e))?;
+    if let crate::ros::security::DdsSecurity::Unsecured { reason } = &security {
+        tracing::warn!("{reason}");
+    }
     let options = RealtimeOptions {
         rate: args.rate,
         clock_hz: args.clock,
@@ -240,6 +249,7 @@ fn run_realtime(args: &ReplayArgs) -> anyhow::Result<ExitCode> {
         dds: DdsTarget {
             domain_id,
             localhost_only,
+            security,
         },
     };
     let bar = ProgressBar::new(0);

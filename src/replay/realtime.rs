@@ -12,14 +12,12 @@
 //! and re-published through ros2-client; other types are skipped and reported.
 
 use std::collections::BTreeMap;
-use std::net::{IpAddr, Ipv4Addr};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, OnceLock, mpsc};
 use std::time::{Duration, Instant};
 
 use futures::StreamExt;
-use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::qos::Durability;
 use ros2_client::{
     Context, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Subscription,
@@ -81,6 +79,8 @@ pub struct DdsTarget {
     pub domain_id: u16,
     /// Discovery and traffic on 127.0.0.1 only.
     pub localhost_only: bool,
+    /// SROS2: unsecured, or the player's enclave.
+    pub security: crate::ros::security::DdsSecurity,
 }
 
 /// One topic to record: its absolute name and its type.
@@ -472,14 +472,12 @@ pub fn play_realtime(
         topic_ids.push(writer.add_topic_spec(TopicSpec::for_type(&t.name, t.message_type))?);
     }
 
-    let participant = {
-        let mut b = DomainParticipantBuilder::new(options.dds.domain_id);
-        if options.dds.localhost_only {
-            b = b.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
-        }
-        b.build()
-            .map_err(|e| RealtimeError::Dds(format!("participant: {e:?}")))?
-    };
+    let participant = crate::ros::security::participant(
+        options.dds.domain_id,
+        options.dds.localhost_only,
+        &options.dds.security,
+    )
+    .map_err(RealtimeError::Dds)?;
     let context = Context::from_domain_participant(participant)
         .map_err(|e| RealtimeError::Dds(format!("context: {e:?}")))?;
     let node_name = NodeName::new("/", "bevheight_player")

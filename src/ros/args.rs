@@ -1,8 +1,9 @@
 //! `bevheight node` command line: our flags plus the cheap part of `--ros-args`.
 //!
 //! Understood after `--ros-args`: `-r/--remap from:=to` (topic remaps and the special
-//! `__node:=name`, `__ns:=/namespace`), `-p/--param name:=value`, `--params-file FILE`.
-//! Anything else there is refused with a message naming it.
+//! `__node:=name`, `__ns:=/namespace`), `-p/--param name:=value`, `--params-file FILE`,
+//! `--log-level LEVEL`, `-e/--enclave NAME`. Anything else there is refused with a message
+//! naming it.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -43,6 +44,8 @@ pub struct RosArgs {
     pub namespace: Option<String>,
     /// `--log-level LEVEL` (or `NAME:=LEVEL` for this node's name).
     pub log_level: Option<tracing::Level>,
+    /// `--enclave NAME` / `-e NAME`: the SROS2 enclave ([`crate::ros::security`]).
+    pub enclave: Option<String>,
 }
 
 /// A ROS log level name (`debug`, `info`, `warn`, `error`, `fatal`; any case).
@@ -87,10 +90,11 @@ pub fn parse_ros_args(args: &[String]) -> Result<RosArgs, String> {
             "-p" | "--param" => out.params.push(value(arg)?),
             "--params-file" => out.params_files.push(PathBuf::from(value(arg)?)),
             "--log-level" => out.log_level = Some(log_level(&value(arg)?)?),
+            "-e" | "--enclave" => out.enclave = Some(value(arg)?),
             other => {
                 return Err(format!(
                     "unsupported argument {other:?}: after --ros-args use -r from:=to, \
-                     -p name:=value, --params-file FILE or --log-level LEVEL"
+                     -p name:=value, --params-file FILE, --log-level LEVEL or --enclave NAME"
                 ));
             }
         }
@@ -145,8 +149,15 @@ mod tests {
         assert_eq!(l.log_level, Some(tracing::Level::DEBUG));
         let e = parse_ros_args(&s(&["--ros-args", "--log-level", "loud"])).unwrap_err();
         assert!(e.contains("loud") && e.contains("debug"), "{e}");
-        let e = parse_ros_args(&s(&["--ros-args", "--enclave", "x"])).unwrap_err();
-        assert!(e.contains("--enclave"), "{e}");
+        let e = parse_ros_args(&s(&["--ros-args", "--enclave", "/site/cam1"])).unwrap();
+        assert_eq!(e.enclave.as_deref(), Some("/site/cam1"));
+        let e = parse_ros_args(&s(&["--ros-args", "-e", "/x"])).unwrap();
+        assert_eq!(e.enclave.as_deref(), Some("/x"));
+        let e = parse_ros_args(&s(&["--ros-args", "--security", "x"])).unwrap_err();
+        assert!(
+            e.contains("--security") && e.contains("--enclave NAME"),
+            "{e}"
+        );
         assert!(
             parse_ros_args(&s(&["-r"]))
                 .unwrap_err()

@@ -7,6 +7,7 @@
 //! | [`config`] | the node's configuration from its parameters (table of every parameter) |
 //! | [`param_spec`] | every parameter declared once (type, default, range, dynamic), its JSON schema |
 //! | [`qos`] | the QoS profiles of the endpoints |
+//! | [`security`] | SROS2: `ROS_SECURITY_*` and `--enclave`, the (secured) DDS participant |
 //! | [`rosout`] | the `tracing` layer that publishes our log records on `/rosout` |
 //! | [`step`] | [`DetectStep`]: the node's boundary to the detector |
 //! | [`camera`] | one camera's store, slot, diagnostics and input handlers |
@@ -33,6 +34,7 @@ pub mod param_spec;
 pub mod params;
 pub mod qos;
 pub mod rosout;
+pub mod security;
 pub mod step;
 
 pub use args::NodeArgs;
@@ -59,7 +61,8 @@ pub struct Resolved {
 }
 
 /// Resolves the node's identity, parameters and configuration from its arguments and the
-/// environment (`ROS_DOMAIN_ID`, `ROS_AUTOMATIC_DISCOVERY_RANGE`, `ROS_LOCALHOST_ONLY`).
+/// environment (`ROS_DOMAIN_ID`, `ROS_AUTOMATIC_DISCOVERY_RANGE`, `ROS_LOCALHOST_ONLY`,
+/// `ROS_SECURITY_*`).
 pub fn resolve(args: &NodeArgs) -> anyhow::Result<Resolved> {
     let ros = parse_ros_args(&args.ros_args).map_err(|e| anyhow!(e))?;
     let name = ros
@@ -79,12 +82,15 @@ pub fn resolve(args: &NodeArgs) -> anyhow::Result<Resolved> {
         namespace.pop();
     }
     let (domain_id, localhost_only) = domain_from_env()?;
+    let security =
+        security::DdsSecurity::from_env(ros.enclave.as_deref()).map_err(|e| anyhow!(e))?;
     let identity = NodeIdentity {
         name,
         namespace,
         domain_id,
         localhost_only,
         remaps: ros.remaps.clone(),
+        security,
     };
     let fqn = identity.fqn();
     let mut params = ParamMap::new();

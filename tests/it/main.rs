@@ -33,6 +33,7 @@ mod replay_interrupt;
 mod replay_realtime;
 mod resnet_bottleneck;
 mod ros_node;
+mod sros2;
 mod support;
 mod synth;
 mod test_views;

@@ -23,15 +23,13 @@ mod publish;
 mod tf_out;
 
 use std::collections::BTreeMap;
-use std::net::{IpAddr, Ipv4Addr};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{Context as _, anyhow};
-use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{Context, NodeName};
-use tracing::{error, info};
+use tracing::{error, info, warn};
 
 use super::camera::{self, Camera, Wake};
 use super::clock::NodeClock;
@@ -55,6 +53,8 @@ pub struct NodeIdentity {
     pub localhost_only: bool,
     /// Topic remaps `from → to`.
     pub remaps: BTreeMap<String, String>,
+    /// SROS2: unsecured, or the enclave the participant runs with.
+    pub security: crate::ros::security::DdsSecurity,
 }
 
 impl NodeIdentity {
@@ -216,11 +216,18 @@ fn build_cameras(
 
 /// The ROS 2 context on the identity's domain (loopback only when asked).
 fn dds_context(identity: &NodeIdentity) -> anyhow::Result<Context> {
-    let mut b = DomainParticipantBuilder::new(identity.domain_id);
-    if identity.localhost_only {
-        b = b.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+    use crate::ros::security::DdsSecurity;
+    match &identity.security {
+        DdsSecurity::Off => {}
+        DdsSecurity::Unsecured { reason } => warn!("{reason}"),
+        secured => info!("SROS2: {}", secured.describe()),
     }
-    let participant = b.build().context("create the DDS participant")?;
+    let participant = crate::ros::security::participant(
+        identity.domain_id,
+        identity.localhost_only,
+        &identity.security,
+    )
+    .map_err(|e| anyhow!(e))?;
     Context::from_domain_participant(participant).context("ROS 2 context")
 }
 
