@@ -246,3 +246,61 @@ fn enforce_without_a_keystore_refuses_to_start() {
     );
     assert!(!text.contains("panicked"), "{text}");
 }
+
+#[test]
+fn an_enclave_whose_identity_the_ca_did_not_sign_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ours, theirs) = (dir.path().join("ours"), dir.path().join("theirs"));
+    for ks in [&ours, &theirs] {
+        let made = Command::new("bash")
+            .arg(KEYSTORE_SCRIPT)
+            .arg(ks)
+            .arg("/bevheight")
+            .output()
+            .expect("run scripts/make_keystore.sh");
+        assert!(made.status.success());
+    }
+    // An identity from another keystore's CA, and then a corrupt one.
+    let enclave = ours.join("enclaves/bevheight");
+    std::fs::copy(
+        theirs.join("enclaves/bevheight/cert.pem"),
+        enclave.join("cert.pem"),
+    )
+    .unwrap();
+    std::fs::copy(
+        theirs.join("enclaves/bevheight/key.pem"),
+        enclave.join("key.pem"),
+    )
+    .unwrap();
+    for (tag, corrupt) in [("foreign", false), ("corrupt", true)] {
+        if corrupt {
+            std::fs::write(
+                enclave.join("cert.pem"),
+                "-----BEGIN CERTIFICATE-----\nnot base64\n",
+            )
+            .unwrap();
+        }
+        let (mut child, log) = node(dir.path(), tag, |c| {
+            secured(c, "Enforce", &ours);
+            c.args(["--ros-args", "--enclave", "/bevheight"]);
+        });
+        let t0 = Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "{tag}: the node runs with an identity its CA did not sign"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        assert!(!status.success(), "{tag}: {status:?}\n{text}");
+        assert!(
+            text.contains("refused the enclave") && text.contains(enclave.to_str().unwrap()),
+            "{tag}: the error names the enclave:\n{text}"
+        );
+        assert!(!text.contains("panicked"), "{tag}: {text}");
+    }
+}
