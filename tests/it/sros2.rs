@@ -89,6 +89,22 @@ fn stop(mut child: Child, log: &Path) -> String {
     text
 }
 
+/// Waits (at most 30 s) for a node that must not start; its exit status and log.
+fn refused(mut child: Child, log: &Path, what: &str) -> (std::process::ExitStatus, String) {
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "{what}: the node still runs after 30 s"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    (status, std::fs::read_to_string(log).unwrap_or_default())
+}
+
 /// The unsecured rclpy probe's findings (waiting `secs` for the service).
 fn probe(secs: f64) -> serde_json::Value {
     let out = Command::new(crate::py::rclpy())
@@ -221,22 +237,11 @@ fn a_secured_node_talks_only_to_secured_peers() {
 fn enforce_without_a_keystore_refuses_to_start() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("absent");
-    let (mut child, log) = node(dir.path(), "refused", |c| {
+    let (child, log) = node(dir.path(), "refused", |c| {
         secured(c, "Enforce", &missing);
         c.args(["--ros-args", "--enclave", "/bevheight"]);
     });
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the node runs unsecured under Enforce"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    let (status, text) = refused(child, &log, "Enforce without a keystore");
     assert!(!status.success(), "{status:?}\n{text}");
     assert!(
         text.contains("ROS_SECURITY_STRATEGY=Enforce")
@@ -280,22 +285,11 @@ fn an_enclave_whose_identity_the_ca_did_not_sign_is_refused_by_name() {
             )
             .unwrap();
         }
-        let (mut child, log) = node(dir.path(), tag, |c| {
+        let (child, log) = node(dir.path(), tag, |c| {
             secured(c, "Enforce", &ours);
             c.args(["--ros-args", "--enclave", "/bevheight"]);
         });
-        let t0 = Instant::now();
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break s;
-            }
-            assert!(
-                t0.elapsed() < Duration::from_secs(30),
-                "{tag}: the node runs with an identity its CA did not sign"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        };
-        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        let (status, text) = refused(child, &log, tag);
         assert!(!status.success(), "{tag}: {status:?}\n{text}");
         assert!(
             text.contains("refused the enclave") && text.contains(enclave.to_str().unwrap()),
