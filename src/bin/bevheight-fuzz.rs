@@ -5,21 +5,10 @@
 //! every allocation; the main binary runs without it and `bench fuzz` there reports no
 //! allocation figures.
 
-use clap::Parser;
-
 /// The system allocator, with the byte meter `bench fuzz` reads.
 #[global_allocator]
 static ALLOCATOR: bevheight::heap::MeteredAllocator = bevheight::heap::MeteredAllocator;
 
 fn main() -> std::process::ExitCode {
-    bevheight::cli::retain_freed_memory();
-    bevheight::cli::init_tracing();
-    let cli = bevheight::cli::Cli::parse();
-    match bevheight::cli::run(cli) {
-        Ok(code) => code,
-        Err(err) => {
-            eprintln!("error: {err:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+    bevheight::cli::main()
 }

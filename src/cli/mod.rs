@@ -58,6 +58,20 @@ pub fn retain_freed_memory() {
     }
 }
 
+/// The whole program of both binaries (`bevheight` and `bevheight-fuzz`, which differ only in
+/// their global allocator): allocator tuning, logging, the parsed command, its exit status.
+pub fn main() -> std::process::ExitCode {
+    retain_freed_memory();
+    init_tracing();
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}
+
 /// Top-level arguments of the `bevheight` binary.
 #[derive(Debug, Parser)]
 #[command(
