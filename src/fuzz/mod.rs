@@ -341,6 +341,7 @@ pub fn run(target: &mut Target, opts: &RunOptions) -> Report {
     crate::heap::stop();
     std::panic::set_hook(previous_hook);
     report.elapsed = start.elapsed();
+
     report
 }
 
@@ -392,6 +393,76 @@ pub fn run_inputs(target: &mut Target, inputs: &[Vec<u8>]) -> Vec<InputResult> {
     out
 }
 
+/// A scratch file that each case replaces, for loaders that only read it: only the bytes that
+/// differ from the previous case are written. Weight packages are megabytes with edits near
+/// their ends; rewriting (and truncating) the whole file was most of each case's time.
+#[derive(Debug)]
+pub struct CaseFile {
+    path: PathBuf,
+    file: std::fs::File,
+    current: Vec<u8>,
+}
+
+impl CaseFile {
+    /// Creates (or empties) the file at `path`.
+    ///
+    /// # Errors
+    /// The file cannot be created.
+    pub fn create(path: PathBuf) -> std::io::Result<Self> {
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&path)?;
+        Ok(Self {
+            path,
+            file,
+            current: Vec::new(),
+        })
+    }
+
+    /// Where the case lies.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Makes the file hold exactly `bytes`.
+    ///
+    /// # Errors
+    /// A write fails; the file's content is then unknown and the next call rewrites it whole.
+    pub fn set(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        use std::os::unix::fs::FileExt;
+        let old = &self.current;
+        let prefix = old.iter().zip(bytes).take_while(|(a, b)| a == b).count();
+        let result = if old.len() == bytes.len() {
+            let suffix = old[prefix..]
+                .iter()
+                .rev()
+                .zip(bytes[prefix..].iter().rev())
+                .take_while(|(a, b)| a == b)
+                .count();
+            let end = bytes.len() - suffix;
+            self.file
+                .write_all_at(&bytes[prefix..end], prefix as u64)
+                .map(|()| self.current[prefix..end].copy_from_slice(&bytes[prefix..end]))
+        } else {
+            self.file
+                .write_all_at(&bytes[prefix..], prefix as u64)
+                .and_then(|()| self.file.set_len(bytes.len() as u64))
+                .map(|()| {
+                    self.current.truncate(prefix);
+                    self.current.extend_from_slice(&bytes[prefix..]);
+                })
+        };
+        if result.is_err() {
+            self.current.clear();
+            self.file.set_len(0).ok();
+        }
+        result
+    }
+}
+
 /// A scratch folder for targets that read files: in `/dev/shm` when it exists (tmpfs), else
 /// the system temporary folder; removed when dropped.
 pub fn scratch_dir() -> std::io::Result<tempfile::TempDir> {
@@ -404,4 +475,26 @@ pub fn scratch_dir() -> std::io::Result<tempfile::TempDir> {
         return Ok(dir);
     }
     tempfile::Builder::new().prefix("bevheight-fuzz-").tempdir()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_case_file_holds_exactly_each_case_it_is_given() {
+        let seed: Vec<u8> = (0..20_000u32).map(|i| (i * 7 % 251) as u8).collect();
+        let seeds = vec![seed.clone()];
+        let mutator = Mutator::new(&seeds, InputKind::Binary, Some(512));
+        let dir = scratch_dir().expect("scratch dir");
+        let mut file = CaseFile::create(dir.path().join("case.bin")).expect("create");
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut cases = vec![seed.clone(), Vec::new(), seed.clone(), seed];
+        cases.extend((0..200).map(|_| mutator.case(&mut rng)));
+        for (i, case) in cases.iter().enumerate() {
+            file.set(case).expect("set");
+            let on_disk = std::fs::read(file.path()).expect("read back");
+            assert!(on_disk == *case, "case {i}: the file differs from the case");
+        }
+    }
 }

@@ -7,10 +7,11 @@
 //! ([`is_ignored`]); anything else is a [`WeightsError::Keys`] naming the key and shapes.
 //! The `backbone.frustum` buffer is read and returned so the caller can compare or use it.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::io::Read;
 use std::path::Path;
+use std::sync::{Mutex, OnceLock};
 
 use burn::store::{
     ApplyError, KeyRemapper, ModuleSnapshot, ModuleStore, PyTorchToBurnAdapter, PytorchStore,
@@ -215,13 +216,27 @@ pub fn official_remaps(cfg: &ModelConfig) -> Vec<(String, String)> {
     rules
 }
 
+/// Rule sets already compiled: a process that loads weights again and again (training
+/// checkpoints, tests, the weight fuzz targets) compiles each set's ~30 regexes once.
+type CompiledRemaps = Mutex<HashMap<Vec<(String, String)>, KeyRemapper>>;
+
 fn remapper(cfg: &ModelConfig, strip_model_prefix: bool) -> KeyRemapper {
+    static COMPILED: OnceLock<CompiledRemaps> = OnceLock::new();
     let mut rules = Vec::new();
     if strip_model_prefix {
         rules.push((r"^model\.".to_string(), String::new()));
     }
     rules.extend(official_remaps(cfg));
-    KeyRemapper::from_patterns(rules).expect("invariant: remap regexes are valid")
+    let mut compiled = COMPILED
+        .get_or_init(Mutex::default)
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    compiled
+        .entry(rules)
+        .or_insert_with_key(|rules| {
+            KeyRemapper::from_patterns(rules.clone()).expect("invariant: remap regexes are valid")
+        })
+        .clone()
 }
 
 /// Maps each official file key to its module path with the same remapper the store uses.

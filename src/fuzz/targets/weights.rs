@@ -3,12 +3,11 @@
 //! (`.ckpt`, zip + pickle). The model is the smallest preset, built once.
 
 use std::collections::HashMap;
-use std::path::PathBuf;
 
 use burn::tensor::Device;
 
 use crate::detector::package::{load_weights, save_package};
-use crate::fuzz::{InputKind, Outcome, Target, scratch_dir};
+use crate::fuzz::{CaseFile, InputKind, Outcome, Target, scratch_dir};
 use crate::model::BevHeight;
 use crate::model::config::ModelConfig;
 
@@ -24,10 +23,31 @@ fn weights_bound(n: usize) -> usize {
 
 const WEIGHTS_BOUND: &str = "64 MiB (the model and its copy) + 16 × input";
 
+/// The model, initialised from a fixed backend seed.
 fn model() -> anyhow::Result<(ModelConfig, BevHeight)> {
     let config = ModelConfig::from_yaml(PRESET)?;
-    let model = BevHeight::new(&config, &Device::flex());
+    let device = Device::flex();
+    device.seed(0);
+    let model = BevHeight::new(&config, &device);
     Ok((config, model))
+}
+
+/// Numbers the `param_id`s of a package's CBOR metadata in file order. burn draws them at
+/// random, and every seed byte must be the same in every run for `(seed, case)` to reproduce
+/// a case; a u64 id is `0x1b` and eight bytes, and ids with the top bit set keep that length.
+fn number_param_ids(package: &mut [u8]) {
+    const KEY: &[u8] = b"\x68param_id\x1b";
+    let mut id = 1u64 << 63;
+    let mut at = 0;
+    while let Some(found) = package[at..].windows(KEY.len()).position(|w| w == KEY) {
+        let value = at + found + KEY.len();
+        if value + 8 > package.len() {
+            break;
+        }
+        package[value..value + 8].copy_from_slice(&id.to_be_bytes());
+        id += 1;
+        at = value + 8;
+    }
 }
 
 fn target(
@@ -39,7 +59,7 @@ fn target(
 ) -> anyhow::Result<Target> {
     let (config, mut model) = model()?;
     let dir = scratch_dir()?;
-    let path: PathBuf = dir.path().join(file_name);
+    let mut case = CaseFile::create(dir.path().join(file_name))?;
     Ok(Target {
         name,
         about,
@@ -50,10 +70,10 @@ fn target(
         alloc_bound_text: WEIGHTS_BOUND,
         run: Box::new(move |bytes| {
             let _keep = &dir;
-            if let Err(e) = std::fs::write(&path, bytes) {
+            if let Err(e) = case.set(bytes) {
                 return Outcome::Rejected(format!("io/{}", e.kind()));
             }
-            match load_weights(&mut model, &config, &path) {
+            match load_weights(&mut model, &config, case.path()) {
                 Ok(()) => Outcome::Accepted,
                 Err(e) => Outcome::rejected("weights", &e),
             }
@@ -67,7 +87,8 @@ pub fn bpk() -> anyhow::Result<Target> {
     let dir = scratch_dir()?;
     let seed = dir.path().join("seed.bpk");
     save_package(&model, &config, &seed, "fuzz seed")?;
-    let bytes = std::fs::read(&seed)?;
+    let mut bytes = std::fs::read(&seed)?;
+    number_param_ids(&mut bytes);
     target(
         "weights.bpk",
         "burn package (.bpk): header, preset metadata, tensor table and data",
@@ -129,4 +150,20 @@ pub fn ckpt() -> anyhow::Result<Target> {
         None,
         "case.ckpt",
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_package_seed_is_the_same_bytes_in_every_build() {
+        let (a, b) = (bpk().expect("target"), bpk().expect("target"));
+        assert!(a.seeds == b.seeds, "two builds of the .bpk seed differ");
+        let ids = a.seeds[0]
+            .windows(9)
+            .filter(|w| w == b"\x68param_id")
+            .count();
+        assert!(ids > 10, "only {ids} param ids found in the seed");
+    }
 }
