@@ -6,6 +6,7 @@ mod bag_roundtrip;
 mod calib_files;
 mod cli_calib;
 mod convert_bag;
+mod dds_history;
 mod demo;
 mod detector;
 mod dh_fusion_torch;
