@@ -127,6 +127,7 @@ pub fn package_preset(path: &Path) -> Result<ModelConfig, PackageError> {
         path: path.display().to_string(),
         message,
     };
+    check_metadata_length(path).map_err(bad)?;
     let reader =
         burn::store::burn_pack::Reader::from_file(path).map_err(|e| bad(format!("{e}")))?;
     let yaml = reader.metadata().get(PRESET_KEY).ok_or_else(|| {
@@ -135,6 +136,29 @@ pub fn package_preset(path: &Path) -> Result<ModelConfig, PackageError> {
         ))
     })?;
     ModelConfig::from_yaml(yaml).map_err(|e| bad(format!("recorded preset: {e}")))
+}
+
+/// Refuses a package whose header declares more metadata than the file holds. burn's reader
+/// allocates the declared length (up to 100 MiB) before reading it: a 255-byte file made the
+/// loader take 80–97 MiB (`bench fuzz`, weights.bpk, seed 20261225).
+fn check_metadata_length(path: &Path) -> Result<(), String> {
+    use burn::store::burn_pack::{HEADER_SIZE, Header};
+    use std::io::Read as _;
+    let mut file = std::fs::File::open(path).map_err(|e| format!("cannot open: {e}"))?;
+    let file_len = file.metadata().map_err(|e| e.to_string())?.len();
+    let mut bytes = [0u8; HEADER_SIZE];
+    file.read_exact(&mut bytes)
+        .map_err(|_| format!("{file_len} bytes: shorter than the {HEADER_SIZE}-byte header"))?;
+    let header = Header::from_bytes(&bytes).map_err(|e| e.to_string())?;
+    let needed = HEADER_SIZE as u64 + u64::from(header.metadata_size);
+    if needed > file_len {
+        return Err(format!(
+            "the header declares {} bytes of metadata but the file has only {file_len} bytes \
+             (truncated or not a package: re-run `bevheight import`)",
+            header.metadata_size
+        ));
+    }
+    Ok(())
 }
 
 /// Loads weights of any supported kind into `model` (built from `config`).

@@ -146,3 +146,11 @@ fn a_safetensors_header_longer_than_its_file_is_refused_before_allocating() {
     // 65.9 MiB before the fix; the model itself is far smaller.
     assert!(peak_mib(&line) < 32.0, "{line}");
 }
+
+#[test]
+fn a_package_header_longer_than_its_file_is_refused_before_allocating() {
+    let line = harness_line("weights.bpk", "bpk_metadata_length.bpk");
+    assert!(line.contains("rejected: weights/BadPackage"), "{line}");
+    // 80.0 MiB before the fix (burn allocates the declared metadata length first).
+    assert!(peak_mib(&line) < 32.0, "{line}");
+}
