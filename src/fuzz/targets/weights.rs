@@ -4,7 +4,8 @@
 
 use std::collections::HashMap;
 
-use burn::tensor::Device;
+use burn::module::{Module, ModuleMapper, Param};
+use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::detector::package::{load_weights, save_package};
 use crate::fuzz::{CaseFile, InputKind, Outcome, Target, scratch_dir};
@@ -50,6 +51,28 @@ fn number_param_ids(package: &mut [u8]) {
     }
 }
 
+/// Replaces every float tensor by values that depend only on its position, so that the seed
+/// package is a function of the preset alone: the backend's random initialisation is shared by
+/// every thread (parallel tests draw from it too), so `device.seed(0)` alone does not fix it.
+struct FixedValues {
+    tensor: usize,
+}
+
+impl ModuleMapper for FixedValues {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        self.tensor += 1;
+        let offset = self.tensor;
+        param.map(|tensor| {
+            let device = tensor.device();
+            let shape = tensor.dims().to_vec();
+            let values = (0..shape.iter().product::<usize>())
+                .map(|i| ((i * 31 + offset * 7) % 17) as f32 / 17.0 - 0.5)
+                .collect::<Vec<f32>>();
+            Tensor::from_data(TensorData::new(values, shape), &device)
+        })
+    }
+}
+
 fn target(
     name: &'static str,
     about: &'static str,
@@ -84,6 +107,7 @@ fn target(
 /// A burn package of the tiny preset (what `bevheight import` writes).
 pub fn bpk() -> anyhow::Result<Target> {
     let (config, model) = model()?;
+    let model = model.map(&mut FixedValues { tensor: 0 });
     let dir = scratch_dir()?;
     let seed = dir.path().join("seed.bpk");
     save_package(&model, &config, &seed, "fuzz seed")?;
